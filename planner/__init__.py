@@ -1,0 +1,36 @@
+"""mrcussp planner: pure library (no I/O besides file parsers, no web, no zenoh).
+
+Public API::
+
+    from planner import Grid, CostModel, Objective, MapfProblem, lcbs, cbs, validate_plan
+"""
+
+from planner.costs import CostModel, LexOrder, Objective
+from planner.errors import BudgetExhausted, InvalidProblem, NoSolution, PlannerError
+from planner.grid import Grid
+from planner.lcbs import LcbsConfig, cbs, lcbs
+from planner.problem import MapfProblem
+from planner.result import PlanResult, SearchStats, Status, StopReason
+from planner.validate import InvalidPlan, check_plan, validate_plan
+
+__all__ = [
+    "BudgetExhausted",
+    "CostModel",
+    "Grid",
+    "InvalidPlan",
+    "InvalidProblem",
+    "LcbsConfig",
+    "LexOrder",
+    "MapfProblem",
+    "NoSolution",
+    "Objective",
+    "PlanResult",
+    "PlannerError",
+    "SearchStats",
+    "Status",
+    "StopReason",
+    "cbs",
+    "check_plan",
+    "lcbs",
+    "validate_plan",
+]

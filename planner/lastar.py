@@ -1,0 +1,219 @@
+"""LA*: lexicographic A* over (cell, time) for one robot (paper Alg. 3).
+
+Paper notation -> code
+----------------------
+* ``s = (v, t)``: search state ``(cell, time)``; ``v`` is an integer cell of the grid.
+* ``g(s)``, ``h(s)``, ``f = g + h``: cost vectors under the order ``theta``, packed into one
+  integer each by :class:`planner.costs.Packing` (an exact order isomorphism), so the
+  lexicographic comparison ``<_theta`` is integer ``<``.
+* ``C_i``: constraints of agent ``i`` (:class:`planner.constraints.AgentConstraints`).
+* ``h``: exact cost-to-go on the static graph from every cell to the goal under ``theta``
+  (a backward lexicographic Dijkstra, cached per goal). It ignores constraints, so it is
+  admissible; it is consistent because it is an exact shortest-path distance.
+
+Guarantee
+---------
+With a consistent heuristic the first goal state popped is lexicographically optimal among
+the paths that satisfy the constraints (ties broken by fewest conflicts with the other
+agents' current paths, then deterministically). The goal may only be *parked on* (final
+arrival) at a time after every constraint that mentions it (``AgentConstraints.may_finish``).
+
+Time does not grow without bound: past ``T = max(last constraint time, last time of any
+other path) + 1`` nothing changes with time any more, so states ``(v, t >= T)`` are merged
+into ``(v, T)``. The state space is therefore finite and a search on an unreachable goal
+ends with ``None`` (no path), never wanders through time. An optional ``horizon`` caps the
+arrival time; :attr:`LowLevelEnv.horizon_hits` counts the searches it pruned.
+
+Example
+-------
+>>> from planner.grid import Grid
+>>> from planner.costs import CostModel
+>>> g = Grid.from_strings(["...", ".@.", "..."])
+>>> env = LowLevelEnv(g, CostModel.unit(g).order())
+>>> path = plan_single(env, g.cell((0, 0)), g.cell((2, 2)))
+>>> [g.xy(c) for c in path.cells], env.packing.unpack(path.cost)
+([(0, 0), (1, 0), (2, 0), (2, 1), (2, 2)], (4,))
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass, field
+
+from planner.budget import Budget
+from planner.constraints import EMPTY_TABLE, AgentConstraints, ConflictTable
+from planner.costs import CostModel, LexOrder, Packing
+from planner.grid import Grid
+
+CHECK_EVERY = 512
+
+
+@dataclass(frozen=True)
+class SinglePath:
+    cells: tuple[int, ...]
+    cost: int  #: packed
+    conflicts: int  #: with the conflict table it was planned against
+
+
+@dataclass(eq=False)
+class LowLevelEnv:
+    """Everything the low level needs about the world under one order.
+
+    Holds the grid, the packed costs and a cache of per-goal heuristics. It holds no agent
+    and no constraint: those are passed to every call, so searches are re-entrant.
+    """
+
+    grid: Grid
+    order: LexOrder
+    costs: CostModel | None = None
+    horizon: int | None = None
+    packing: Packing = field(init=False)
+    horizon_hits: int = 0
+    _h: dict[int, list[int | None]] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        cm = self.costs if self.costs is not None else CostModel.unit(self.grid)
+        self.costs = cm
+        self.packing = Packing(cm, self.order)
+
+    def heuristic(self, goal: int) -> list[int | None]:
+        """Exact packed cost-to-go to ``goal`` from every cell (``None``: unreachable)."""
+        h = self._h.get(goal)
+        if h is None:
+            h = _backward_dijkstra(self.grid.neighbors, self.packing.move, goal)
+            self._h[goal] = h
+        return h
+
+    def distance(self, a: int, b: int) -> int | None:
+        """Packed static cost-to-go from ``a`` to ``b`` (``None`` when unreachable)."""
+        return self.heuristic(b)[a]
+
+
+def _backward_dijkstra(
+    nbrs: tuple[tuple[int, ...], ...], move: tuple[int, ...], goal: int
+) -> list[int | None]:
+    dist: list[int | None] = [None] * len(nbrs)
+    dist[goal] = 0
+    heap = [(0, goal)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if d != dist[u]:
+            continue
+        step = move[u]  # entering u costs move[u]
+        nd = d + step
+        for p in nbrs[u]:
+            old = dist[p]
+            if old is None or nd < old:
+                dist[p] = nd
+                heapq.heappush(heap, (nd, p))
+    return dist
+
+
+def plan_single(
+    env: LowLevelEnv,
+    start: int,
+    goal: int,
+    cons: AgentConstraints | None = None,
+    table: ConflictTable = EMPTY_TABLE,
+    budget: Budget | None = None,
+) -> SinglePath | None:
+    """Lexicographically optimal path ``start -> goal`` under ``cons``; ``None`` if none.
+
+    Raises :class:`planner.budget.BudgetExceeded` when ``budget`` runs out.
+    """
+    grid = env.grid
+    size = grid.size
+    if cons is None:
+        cons = AgentConstraints(size, frozenset(), frozenset(), {}, -1, -1, -1)
+    h = env.heuristic(goal)
+    if h[start] is None:
+        return None
+    nbrs = grid.neighbors
+    move = env.packing.move
+    wait = env.packing.wait
+    vertex, edge, ranges = cons.vertex, cons.edge, cons.ranges
+    use_table = table.last_time >= 0
+    tvertex, tedge, tparked = table.vertex, table.edge, table.parked
+    t_stat = max(cons.last_time, table.last_time) + 1
+    horizon = env.horizon if env.horizon is not None else -1
+    pruned = False
+    goal_blocked = goal in ranges
+
+    start_key = start
+    if start in ranges and ranges[start] <= 0:
+        return None
+    best: dict[int, tuple[int, int]] = {start_key: (0, 0)}
+    parent: dict[int, int] = {start_key: -1}
+    h0 = h[start]
+    assert h0 is not None
+    # entries: (f, conflicts, h, seq, cell, time, key); cell -1 marks a parked terminal
+    heap: list[tuple[int, int, int, int, int, int, int]] = [(h0, 0, h0, 0, start, 0, start_key)]
+    seq = 1
+    expanded = 0
+    while heap:
+        f, cc, hv, _, v, t, key = heapq.heappop(heap)
+        if v < 0:
+            if budget is not None:
+                budget.charge(expanded)
+            if pruned:
+                env.horizon_hits += 1
+            return SinglePath(_reconstruct(parent, key, size, t), f, cc)
+        g = f - hv
+        if best[key] != (g, cc):
+            continue
+        expanded += 1
+        if budget is not None and expanded % CHECK_EVERY == 0:
+            budget.charge(CHECK_EVERY)
+            expanded = 0
+        if v == goal and not goal_blocked and cons.may_finish(goal, t):
+            extra = table.later_visits(goal, t) if use_table else 0
+            heapq.heappush(heap, (g, cc + extra, 0, seq, -1, t, key))
+            seq += 1
+        nt = t + 1
+        if nt == horizon + 1:
+            pruned = True
+            continue
+        kt = (nt if nt < t_stat else t_stat) * size
+        base_e = t * size
+        for u in (*nbrs[v], v):
+            if nt * size + u in vertex or (base_e + v) * size + u in edge:
+                continue
+            r = ranges.get(u)
+            if r is not None and nt >= r:
+                continue
+            hu = h[u]
+            if hu is None:
+                continue
+            ng = g + (wait[v] if u == v else move[u])
+            ncc = cc
+            if use_table:
+                ncc += tvertex.get(nt * size + u, 0)
+                p = tparked.get(u)
+                if p is not None and nt > p:
+                    ncc += 1
+                if u != v:
+                    ncc += tedge.get((base_e + u) * size + v, 0)
+            nkey = kt + u
+            old = best.get(nkey)
+            if old is not None and old <= (ng, ncc):
+                continue
+            best[nkey] = (ng, ncc)
+            parent[nkey] = key
+            heapq.heappush(heap, (ng + hu, ncc, hu, seq, u, nt, nkey))
+            seq += 1
+    if budget is not None:
+        budget.charge(expanded)
+    if pruned:
+        env.horizon_hits += 1
+    return None
+
+
+def _reconstruct(parent: dict[int, int], key: int, size: int, t_end: int) -> tuple[int, ...]:
+    cells = []
+    k = key
+    while k >= 0:
+        cells.append(k % size)
+        k = parent[k]
+    cells.reverse()
+    assert len(cells) == t_end + 1, (len(cells), t_end)
+    return tuple(cells)
