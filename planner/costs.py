@@ -186,9 +186,7 @@ class Packing:
 
     def __post_init__(self) -> None:
         cm = self.costs
-        strictly_positive = any(
-            min(cm.move[i]) > 0 and min(cm.wait[i]) > 0 for i in range(cm.n)
-        )
+        strictly_positive = any(min(cm.move[i]) > 0 and min(cm.wait[i]) > 0 for i in range(cm.n))
         hidden = not strictly_positive
         vmax = max(max(max(t) for t in cm.move), max(max(t) for t in cm.wait), 1)
         bits = int(vmax).bit_length() + HEADROOM_BITS

@@ -107,7 +107,9 @@ class Grid:
         """Cell index of ``(x, y)``; raises :class:`InvalidProblem` when out of bounds."""
         x, y = int(xy[0]), int(xy[1])
         if not (0 <= x < self.width and 0 <= y < self.height):
-            raise InvalidProblem(f"cell (x={x}, y={y}) is outside the {self.width}x{self.height} map")
+            raise InvalidProblem(
+                f"cell (x={x}, y={y}) is outside the {self.width}x{self.height} map"
+            )
         return y * self.width + x
 
     def xy(self, cell: int) -> XY:

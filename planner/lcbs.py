@@ -55,7 +55,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from planner.budget import Budget, BudgetExceeded
-from planner.constraints import AgentConstraints, Constraint, ConflictTable, Kind
+from planner.constraints import AgentConstraints, ConflictTable, Constraint, Kind
 from planner.lastar import LowLevelEnv, SinglePath, plan_single
 from planner.meta_agent import path_cost, plan_joint
 from planner.problem import MapfProblem
@@ -68,10 +68,14 @@ ConsList = tuple[Constraint, "ConsList"] | None
 class LcbsConfig:
     """Tuning knobs; the defaults are what ``bench/`` measured best."""
 
-    merge_threshold: int = 12
-    lookahead: int = 4
+    #: merge two (meta-)agents after this many splits between them on one branch
+    merge_threshold: int = 8
+    #: CBSH-style lower bound from a matching of cardinal conflicts
+    heuristic: bool = True
     bypass: bool = True
     target_reasoning: bool = True
+    #: conflicts per node whose children are evaluated (for cardinality and the bound)
+    max_evaluated: int = 64
     horizon: int | None = None
 
 
@@ -85,12 +89,46 @@ class Conflict:
     u: int = -1  #: EDGE: ``a`` moves ``u -> v`` while ``b`` moves ``v -> u``
 
 
+@dataclass(frozen=True)
+class _Replan:
+    """Paths of one group after adding one constraint, and the group's new cost."""
+
+    members: tuple[int, ...]
+    paths: tuple[tuple[int, ...], ...]
+    cost: int
+
+
+@dataclass(frozen=True)
+class _Eval:
+    conflict: Conflict
+    cons: tuple[Constraint, Constraint]
+    plans: tuple[_Replan | None, _Replan | None]
+    deltas: tuple[int | None, int | None]  #: cost increase per side; None: side infeasible
+
+    @property
+    def cardinality(self) -> int:
+        """2 cardinal, 1 semi-cardinal, 0 non-cardinal."""
+        return sum(1 for d in self.deltas if d is None or d > 0)
+
+
 class _Node:
-    __slots__ = ("cons", "paths", "costs", "total", "groups", "pairs", "conflicts")
+    __slots__ = (
+        "cons",
+        "cids",
+        "paths",
+        "costs",
+        "total",
+        "groups",
+        "pairs",
+        "conflicts",
+        "evals",
+        "h",
+    )
 
     def __init__(
         self,
         cons: tuple[ConsList, ...],
+        cids: tuple[int, ...],
         paths: tuple[tuple[int, ...], ...],
         costs: tuple[int, ...],
         groups: tuple[int, ...],
@@ -98,12 +136,15 @@ class _Node:
         conflicts: list[Conflict],
     ) -> None:
         self.cons = cons
+        self.cids = cids  #: identity of each agent's constraint list, for the replan cache
         self.paths = paths
         self.costs = costs
         self.total = sum(costs)
         self.groups = groups
         self.pairs = pairs
         self.conflicts = conflicts
+        self.evals: list[_Eval] | None = None
+        self.h = 0
 
 
 def lcbs(
@@ -132,9 +173,7 @@ def cbs(
     single = MapfProblem(
         problem.grid, CostModel(problem.grid, (first,)), problem.starts, problem.goals
     )
-    res = lcbs(
-        single, (0,), time_limit=time_limit, max_expansions=max_expansions, config=config
-    )
+    res = lcbs(single, (0,), time_limit=time_limit, max_expansions=max_expansions, config=config)
     return PlanResult(**{**res.__dict__, "algorithm": "cbs"})
 
 
@@ -158,6 +197,9 @@ class _Solver:
         self.k = problem.num_agents
         self.goal_owner = {g: i for i, g in enumerate(self.goals)}
         self.seq = itertools.count()
+        self.cid = itertools.count(self.k)
+        self.cache: dict[tuple[tuple[int, ...], Constraint], _Replan | None] = {}
+        self.members_of: dict[tuple[int, ...], dict[int, tuple[int, ...]]] = {}
         self.stats = dict(
             ct_expanded=0,
             ct_generated=0,
@@ -173,27 +215,39 @@ class _Solver:
     # -- entry point ----------------------------------------------------------------------
     def run(self) -> PlanResult:
         open_: list[tuple[int, int, int, _Node]] = []
+        floor: int | None = None
         try:
             root = self._root()
             if root is None:
                 return self._result(Status.INFEASIBLE, StopReason.EXHAUSTED)
             self._push(open_, root)
             while open_:
-                node = heapq.heappop(open_)[3]
+                f, _, _, node = heapq.heappop(open_)
+                floor = f
                 self.stats["ct_expanded"] += 1
                 self.budget.check()
                 if not node.conflicts:
                     return self._result(Status.OPTIMAL, StopReason.SOLVED, node, node.total)
+                if node.evals is None:
+                    if not self._evaluate(node):
+                        continue  # some conflict cannot be resolved: empty subtree
+                    if node.total + node.h > f:
+                        self._push(open_, node)
+                        continue
                 for child in self._expand(node):
                     self._push(open_, child)
             return self._result(Status.INFEASIBLE, StopReason.EXHAUSTED)
         except BudgetExceeded as exc:
-            bound = open_[0][0] if open_ else None
+            bound = (
+                min(x for x in (floor, open_[0][0] if open_ else None) if x is not None)
+                if (floor is not None or open_)
+                else None
+            )
             return self._result(Status.TIMEOUT, exc.reason, None, bound)
 
     def _push(self, open_: list[tuple[int, int, int, _Node]], node: _Node) -> None:
         self.stats["ct_generated"] += 1
-        heapq.heappush(open_, (node.total, len(node.conflicts), next(self.seq), node))
+        heapq.heappush(open_, (node.total + node.h, len(node.conflicts), next(self.seq), node))
 
     # -- nodes ----------------------------------------------------------------------------
     def _root(self) -> _Node | None:
@@ -205,17 +259,18 @@ class _Solver:
                 return None
             paths.append(sp.cells)
         cons: tuple[ConsList, ...] = (None,) * self.k
-        return self._make(cons, tuple(paths), tuple(range(self.k)), {})
+        return self._make(cons, tuple(range(self.k)), tuple(paths), tuple(range(self.k)), {})
 
     def _make(
         self,
         cons: tuple[ConsList, ...],
+        cids: tuple[int, ...],
         paths: tuple[tuple[int, ...], ...],
         groups: tuple[int, ...],
         pairs: dict[tuple[int, int], int],
     ) -> _Node:
         costs = tuple(path_cost(self.env, p) for p in paths)
-        return _Node(cons, paths, costs, groups, pairs, self._conflicts(paths, groups))
+        return _Node(cons, cids, paths, costs, groups, pairs, self._conflicts(paths, groups))
 
     def _conflicts(
         self, paths: tuple[tuple[int, ...], ...], groups: tuple[int, ...]
@@ -250,6 +305,16 @@ class _Solver:
                 prev = v
         return out
 
+    def _members(self, groups: tuple[int, ...], gid: int) -> tuple[int, ...]:
+        table = self.members_of.get(groups)
+        if table is None:
+            acc: dict[int, list[int]] = {}
+            for i, g in enumerate(groups):
+                acc.setdefault(g, []).append(i)
+            table = {g: tuple(m) for g, m in acc.items()}
+            self.members_of[groups] = table
+        return table[gid]
+
     # -- low level ------------------------------------------------------------------------
     def _compiled(self, agent: int, cl: ConsList) -> AgentConstraints:
         items = []
@@ -261,40 +326,54 @@ class _Solver:
     def _plan_single(self, agent: int, cl: ConsList, table: ConflictTable) -> SinglePath | None:
         self.stats["low_level_searches"] += 1
         return plan_single(
-            self.env, self.starts[agent], self.goals[agent], self._compiled(agent, cl),
-            table, self.budget,
+            self.env,
+            self.starts[agent],
+            self.goals[agent],
+            self._compiled(agent, cl),
+            table,
+            self.budget,
         )
 
-    def _replan_group(
-        self, node: _Node, cons: tuple[ConsList, ...], groups: tuple[int, ...], gid: int
-    ) -> tuple[tuple[int, ...], ...] | None:
-        """New paths for every agent after replanning group ``gid`` under ``cons``."""
-        members = [i for i in range(self.k) if groups[i] == gid]
-        others = [node.paths[i] for i in range(self.k) if groups[i] != gid]
+    def _plan_group(
+        self,
+        members: tuple[int, ...],
+        cons: tuple[ConsList, ...],
+        others: list[tuple[int, ...]],
+    ) -> _Replan | None:
         table = ConflictTable.build(others, self.size)
-        paths = list(node.paths)
         if len(members) == 1:
             sp = self._plan_single(members[0], cons[members[0]], table)
             if sp is None:
                 return None
-            paths[members[0]] = sp.cells
-        else:
-            self.stats["low_level_searches"] += 1
-            res = plan_joint(
-                self.env,
-                [self.starts[i] for i in members],
-                [self.goals[i] for i in members],
-                [self._compiled(i, cons[i]) for i in members],
-                table,
-                self.budget,
-            )
-            if res is None:
-                return None
-            for i, sp in zip(members, res, strict=True):
-                paths[i] = sp.cells
-        return tuple(paths)
+            return _Replan(members, (sp.cells,), path_cost(self.env, sp.cells))
+        self.stats["low_level_searches"] += 1
+        res = plan_joint(
+            self.env,
+            [self.starts[i] for i in members],
+            [self.goals[i] for i in members],
+            [self._compiled(i, cons[i]) for i in members],
+            table,
+            self.budget,
+        )
+        if res is None:
+            return None
+        paths = tuple(sp.cells for sp in res)
+        return _Replan(members, paths, sum(path_cost(self.env, p) for p in paths))
 
-    # -- expansion ------------------------------------------------------------------------
+    def _replan(self, node: _Node, con: Constraint) -> _Replan | None:
+        """Replan the group of ``con.agent`` with ``con`` added (cached by constraint sets)."""
+        members = self._members(node.groups, node.groups[con.agent])
+        key = (tuple(node.cids[i] for i in members), con)
+        if key in self.cache:
+            return self.cache[key]
+        cons = list(node.cons)
+        cons[con.agent] = (con, cons[con.agent])
+        others = [node.paths[i] for i in range(self.k) if i not in members]
+        res = self._plan_group(members, tuple(cons), others)
+        self.cache[key] = res
+        return res
+
+    # -- evaluation and expansion ---------------------------------------------------------
     def _split(self, c: Conflict) -> tuple[Constraint, Constraint]:
         if c.kind is Kind.VERTEX:
             return Constraint(Kind.VERTEX, c.a, c.t, c.v), Constraint(Kind.VERTEX, c.b, c.t, c.v)
@@ -308,85 +387,106 @@ class _Solver:
             return Constraint(Kind.LENGTH, c.a, c.t), Constraint(Kind.RANGE, c.b, c.t, c.v)
         return Constraint(Kind.VERTEX, c.a, c.t, c.v), Constraint(Kind.VERTEX, c.b, c.t, c.v)
 
-    def _child(self, node: _Node, con: Constraint) -> _Node | None:
-        cons = list(node.cons)
-        cons[con.agent] = (con, cons[con.agent])
-        tcons = tuple(cons)
-        gid = node.groups[con.agent]
-        paths = self._replan_group(node, tcons, node.groups, gid)
-        if paths is None:
-            return None
-        return self._make(tcons, paths, node.groups, node.pairs)
-
     def _group_cost(self, node: _Node, gid: int) -> int:
-        return sum(c for c, g in zip(node.costs, node.groups, strict=True) if g == gid)
+        return sum(node.costs[i] for i in self._members(node.groups, gid))
+
+    def _evaluate(self, node: _Node) -> bool:
+        """Classify conflicts by replanning each side; set the lower bound ``node.h``.
+
+        Returns False when some conflict cannot be resolved on either side.
+        """
+        evals: list[_Eval] = []
+        ordered = sorted(node.conflicts, key=lambda c: (c.t, c.kind is not Kind.RANGE))
+        for c in ordered[: max(1, self.config.max_evaluated)]:
+            cons = self._split(c)
+            plans = (self._replan(node, cons[0]), self._replan(node, cons[1]))
+            if plans[0] is None and plans[1] is None:
+                return False
+            deltas = tuple(
+                None if p is None else p.cost - self._group_cost(node, node.groups[con.agent])
+                for p, con in zip(plans, cons, strict=True)
+            )
+            evals.append(_Eval(c, cons, plans, (deltas[0], deltas[1])))
+        node.evals = evals
+        if self.config.heuristic:
+            node.h = self._matching_bound(node, evals)
+        return True
+
+    def _matching_bound(self, node: _Node, evals: list[_Eval]) -> int:
+        """Sum over a matching of cardinal conflicts of the cheaper side's increase.
+
+        Each conflict of the matching forces one of its two groups to pay at least that
+        side's increase; the groups of a matching are disjoint, so the increases add up.
+        """
+        cands = []
+        for e in evals:
+            if e.cardinality < 2:
+                continue
+            d = [x for x in e.deltas if x is not None]
+            cands.append((min(d), node.groups[e.conflict.a], node.groups[e.conflict.b]))
+        cands.sort(key=lambda x: -x[0])
+        used: set[int] = set()
+        h = 0
+        for w, ga, gb in cands:
+            if ga in used or gb in used:
+                continue
+            used.add(ga)
+            used.add(gb)
+            h += w
+        return h
 
     def _expand(self, node: _Node) -> list[_Node]:
-        """Children of ``node`` (bypassing and merging may replace it by one node)."""
+        """Children of ``node``; bypassing or merging may instead return one new node."""
         cfg = self.config
-        while True:
-            chosen: tuple[Conflict, list[_Node | None]] | None = None
-            semi: tuple[Conflict, list[_Node | None]] | None = None
-            first: tuple[Conflict, list[_Node | None]] | None = None
-            bypass: _Node | None = None
-            ordered = sorted(node.conflicts, key=lambda c: (c.t, c.kind is not Kind.RANGE))
-            for c in ordered[: max(1, cfg.lookahead)]:
-                ga, gb = node.groups[c.a], node.groups[c.b]
-                pk = (min(ga, gb), max(ga, gb))
-                if node.pairs.get(pk, 0) + 1 >= cfg.merge_threshold:
-                    merged = self._merge(node, ga, gb)
-                    return [] if merged is None else [merged]
-                kids = [self._child(node, con) for con in self._split(c)]
-                incs = 0
-                for kid, g in zip(kids, (ga, gb), strict=True):
-                    if kid is None or self._group_cost(kid, g) > self._group_cost(node, g):
-                        incs += 1
-                    elif (
-                        cfg.bypass
-                        and kid.total == node.total
-                        and len(kid.conflicts) < len(node.conflicts)
-                    ):
-                        bypass = kid
-                        break
-                if bypass is not None:
-                    break
-                entry = (c, kids)
-                if first is None:
-                    first = entry
-                if incs == 2:
-                    chosen = entry
-                    self.stats["cardinal_conflicts"] += 1
-                    break
-                if incs == 1 and semi is None:
-                    semi = entry
-            if bypass is not None:
-                self.stats["bypasses"] += 1
-                node = _Node(
-                    node.cons, bypass.paths, bypass.costs, node.groups, node.pairs,
-                    bypass.conflicts,
-                )
-                if not node.conflicts:
-                    return [node]
+        assert node.evals is not None
+        best = max(node.evals, key=lambda e: e.cardinality)  # first of the best class
+        c = best.conflict
+        ga, gb = node.groups[c.a], node.groups[c.b]
+        pk = (min(ga, gb), max(ga, gb))
+        if node.pairs.get(pk, 0) + 1 >= cfg.merge_threshold:
+            merged = self._merge(node, ga, gb)
+            return [] if merged is None else [merged]
+        if best.cardinality == 2:
+            self.stats["cardinal_conflicts"] += 1
+        elif best.cardinality == 1:
+            self.stats["semi_cardinal_conflicts"] += 1
+        if c.kind is Kind.RANGE:
+            self.stats["target_conflicts"] += 1
+        kids: list[_Node] = []
+        pairs = dict(node.pairs)
+        pairs[pk] = pairs.get(pk, 0) + 1
+        for con, plan, delta in zip(best.cons, best.plans, best.deltas, strict=True):
+            if plan is None:
                 continue
-            if chosen is None:
-                chosen = semi if semi is not None else first
-                if semi is not None:
-                    self.stats["semi_cardinal_conflicts"] += 1
-            assert chosen is not None
-            c, kids = chosen
-            if c.kind is Kind.RANGE:
-                self.stats["target_conflicts"] += 1
-            ga, gb = node.groups[c.a], node.groups[c.b]
-            pk = (min(ga, gb), max(ga, gb))
-            out = []
-            for kid in kids:
-                if kid is None:
-                    continue
-                pairs = dict(node.pairs)
-                pairs[pk] = pairs.get(pk, 0) + 1
-                kid.pairs = pairs
-                out.append(kid)
-            return out
+            kid = self._apply(node, con, plan, pairs)
+            if cfg.bypass and delta == 0 and len(kid.conflicts) < len(node.conflicts):
+                # same cost, fewer conflicts: adopt the path, keep the parent's constraints
+                self.stats["bypasses"] += 1
+                return [
+                    _Node(
+                        node.cons,
+                        node.cids,
+                        kid.paths,
+                        kid.costs,
+                        node.groups,
+                        node.pairs,
+                        kid.conflicts,
+                    )
+                ]
+            kids.append(kid)
+        return kids
+
+    def _apply(
+        self, node: _Node, con: Constraint, plan: _Replan, pairs: dict[tuple[int, int], int]
+    ) -> _Node:
+        cons = list(node.cons)
+        cons[con.agent] = (con, cons[con.agent])
+        cids = list(node.cids)
+        cids[con.agent] = next(self.cid)
+        paths = list(node.paths)
+        for i, p in zip(plan.members, plan.paths, strict=True):
+            paths[i] = p
+        return self._make(tuple(cons), tuple(cids), tuple(paths), node.groups, pairs)
 
     def _merge(self, node: _Node, ga: int, gb: int) -> _Node | None:
         """Merge groups ``ga`` and ``gb`` into one meta-agent and replan it jointly."""
@@ -400,10 +500,15 @@ class _Solver:
             if x2 != y2:
                 key = (min(x2, y2), max(x2, y2))
                 pairs[key] = pairs.get(key, 0) + n
-        paths = self._replan_group(node, node.cons, groups, new)
-        if paths is None:  # no joint plan under these constraints: the subtree is empty
+        members = self._members(groups, new)
+        others = [node.paths[i] for i in range(self.k) if groups[i] != new]
+        plan = self._plan_group(members, node.cons, others)
+        if plan is None:  # no joint plan under these constraints: the subtree is empty
             return None
-        return self._make(node.cons, paths, groups, pairs)
+        paths = list(node.paths)
+        for i, p in zip(plan.members, plan.paths, strict=True):
+            paths[i] = p
+        return self._make(node.cons, node.cids, tuple(paths), groups, pairs)
 
     # -- result ---------------------------------------------------------------------------
     def _result(

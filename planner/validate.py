@@ -79,18 +79,30 @@ def validate_plan(
             out.append(Violation("start", f"robot {i}: empty path", (i,)))
             continue
         if p[0] != problem.starts[i]:
-            out.append(Violation("start", f"robot {i}: starts at {p[0]}, not {problem.starts[i]}", (i,), 0))
+            out.append(
+                Violation("start", f"robot {i}: starts at {p[0]}, not {problem.starts[i]}", (i,), 0)
+            )
         if p[-1] != problem.goals[i]:
-            out.append(Violation("goal", f"robot {i}: ends at {p[-1]}, not {problem.goals[i]}", (i,)))
+            out.append(
+                Violation("goal", f"robot {i}: ends at {p[-1]}, not {problem.goals[i]}", (i,))
+            )
         for t, xy in enumerate(p):
             if not grid.in_bounds(xy):
-                out.append(Violation("bounds", f"robot {i}: {xy} outside the map at t={t}", (i,), t))
+                out.append(
+                    Violation("bounds", f"robot {i}: {xy} outside the map at t={t}", (i,), t)
+                )
             elif not grid.is_free(xy):
-                out.append(Violation("obstacle", f"robot {i}: {xy} is an obstacle at t={t}", (i,), t))
+                out.append(
+                    Violation("obstacle", f"robot {i}: {xy} is an obstacle at t={t}", (i,), t)
+                )
         for t in range(len(p) - 1):
             (ax, ay), (bx, by) = p[t], p[t + 1]
             if abs(ax - bx) + abs(ay - by) > 1:
-                out.append(Violation("move", f"robot {i}: illegal move {p[t]}->{p[t + 1]} at t={t}", (i,), t))
+                out.append(
+                    Violation(
+                        "move", f"robot {i}: illegal move {p[t]}->{p[t + 1]} at t={t}", (i,), t
+                    )
+                )
     if any(not p for p in plans):
         return out
     horizon = max(len(p) for p in plans)
@@ -113,16 +125,35 @@ def validate_plan(
         if t + 1 < horizon:
             for i in range(k):
                 for j in range(i + 1, k):
-                    if at(i, t) == at(j, t + 1) and at(j, t) == at(i, t + 1) and at(i, t) != at(i, t + 1):
-                        out.append(Violation("swap", f"robots {i} and {j} swap {at(i, t)}<->{at(j, t)} at t={t}", (i, j), t))
+                    if (
+                        at(i, t) == at(j, t + 1)
+                        and at(j, t) == at(i, t + 1)
+                        and at(i, t) != at(i, t + 1)
+                    ):
+                        out.append(
+                            Violation(
+                                "swap",
+                                f"robots {i} and {j} swap {at(i, t)}<->{at(j, t)} at t={t}",
+                                (i, j),
+                                t,
+                            )
+                        )
     if costs is not None:
         if len(costs) != k:
             out.append(Violation("cost", f"{len(costs)} cost vectors for {k} robots"))
         else:
             for i, claimed in enumerate(costs):
                 real = recompute_costs(problem, plans[i])
-                if len(claimed) != len(real) or any(abs(float(a) - float(b)) > tol for a, b in zip(claimed, real, strict=False)):
-                    out.append(Violation("cost", f"robot {i}: claimed cost {list(claimed)}, recomputed {list(real)}", (i,)))
+                if len(claimed) != len(real) or any(
+                    abs(float(a) - float(b)) > tol for a, b in zip(claimed, real, strict=False)
+                ):
+                    out.append(
+                        Violation(
+                            "cost",
+                            f"robot {i}: claimed cost {list(claimed)}, recomputed {list(real)}",
+                            (i,),
+                        )
+                    )
     return out
 
 

@@ -73,7 +73,8 @@ def oracle_total(problem: MapfProblem, order: tuple[int, ...]) -> tuple[float, .
                 continue
             if any(
                 nxt[i] == pos[j] and nxt[j] == pos[i] and pos[i] != pos[j]
-                for i in range(k) for j in range(i + 1, k)
+                for i in range(k)
+                for j in range(i + 1, k)
             ):
                 continue
             nvec = list(vec)
