@@ -37,7 +37,6 @@ def plan_joint(
     """Jointly optimal, internally conflict-free paths for the members; ``None`` if none."""
     k = len(starts)
     grid = env.grid
-    size = grid.size
     nbrs = grid.neighbors
     move, wait = env.packing.move, env.packing.wait
     hs = [env.heuristic(gl) for gl in goals]

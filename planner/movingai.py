@@ -80,7 +80,8 @@ def parse_cost(text: str, width: int, height: int, name: str = "") -> np.ndarray
         raise InvalidProblem(f"cost layer {name}: non-numeric value") from None
     if len(vals) != width * height:
         raise InvalidProblem(
-            f"cost layer {name}: {len(vals)} values, the {width}x{height} map needs {width * height}"
+            f"cost layer {name}: {len(vals)} values, the {width}x{height} map"
+            f" needs {width * height}"
         )
     return np.array(vals, dtype=np.float64).reshape(height, width)
 
