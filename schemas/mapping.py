@@ -1,0 +1,225 @@
+"""The one conversion between the schemas and the planner's types.
+
+``check_*`` functions find every client mistake *before* the planner runs and name the
+field (``body.problem.starts.1``) and the reason, so the service can answer 422 without
+parsing planner messages. ``to_problem`` builds the planner's :class:`MapfProblem` (the
+planner re-validates it: a mistake these checks miss still surfaces as
+:class:`planner.InvalidProblem`). ``plan_response`` reuses the CLI's ``result_json``, so
+``/plan`` and ``mrcussp plan --json`` cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from planner import CostModel, Grid, MapfProblem, Objective, PlanResult
+from planner.grid import BLOCKED_CHARS, PASSABLE_CHARS
+from planner.validate import Violation
+from schemas.common import ErrorDetail
+from schemas.plan import PlanResponse
+from schemas.problem import ProblemSpec
+from schemas.validate import ValidateResponse, ViolationModel
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Server-side size limits (the schema's own caps are far looser)."""
+
+    max_cells: int = 65_536
+    max_side: int = 1024
+    max_robots: int = 64
+    max_objectives: int = 8
+    max_path: int = 10_000
+
+
+def check_problem(
+    spec: ProblemSpec, limits: Limits, where: str = "body.problem"
+) -> list[ErrorDetail]:
+    """Every reason ``spec`` cannot be planned, each naming its field; empty when fine."""
+    out: list[ErrorDetail] = []
+
+    def bad(field: str, reason: str) -> None:
+        out.append(ErrorDetail(field=f"{where}.{field}" if field else where, reason=reason))
+
+    rows = spec.grid
+    height, width = len(rows), len(rows[0])
+    if width > limits.max_side or height > limits.max_side or width * height > limits.max_cells:
+        bad(
+            "grid",
+            f"grid too large: {width}x{height} = {width * height} cells; this server accepts"
+            f" at most {limits.max_cells} cells and {limits.max_side} per side",
+        )
+        return out  # nothing else is worth checking on a grid we will not build
+    for y, row in enumerate(rows):
+        if len(row) != width:
+            bad(f"grid.{y}", f"row {y} has {len(row)} cells, row 0 has {width}")
+            continue
+        odd = set(row) - PASSABLE_CHARS - BLOCKED_CHARS
+        if odd:
+            bad(
+                f"grid.{y}",
+                f"unknown map character {sorted(odd)[0]!r} (free: .GSLF, blocked: @OTW)",
+            )
+    if out:
+        return out
+
+    def free(x: int, y: int) -> bool:
+        return rows[y][x] in PASSABLE_CHARS
+
+    k = len(spec.starts)
+    if k > limits.max_robots:
+        bad("starts", f"{k} robots; this server accepts at most {limits.max_robots}")
+    if len(spec.goals) != k:
+        bad("goals", f"{len(spec.goals)} goals for {k} starts; give one goal per robot")
+    for what, cells in (("starts", spec.starts), ("goals", spec.goals)):
+        seen: dict[tuple[int, int], int] = {}
+        label = what[:-1]
+        for i, (x, y) in enumerate(cells):
+            if not (0 <= x < width and 0 <= y < height):
+                bad(f"{what}.{i}", f"{label} (x={x}, y={y}) is outside the {width}x{height} map")
+            elif not free(x, y):
+                bad(f"{what}.{i}", f"{label} (x={x}, y={y}) is on an obstacle")
+            elif (x, y) in seen:
+                bad(
+                    f"{what}.{i}",
+                    f"duplicate {label}: robots {seen[(x, y)]} and {i} share (x={x}, y={y})",
+                )
+            else:
+                seen[(x, y)] = i
+
+    n = len(spec.objectives)
+    if n > limits.max_objectives:
+        bad("objectives", f"{n} objectives; this server accepts at most {limits.max_objectives}")
+    names: dict[str, int] = {}
+    for j, obj in enumerate(spec.objectives):
+        if obj.name in names:
+            bad(f"objectives.{j}.name", f"duplicate objective name {obj.name!r}")
+        names.setdefault(obj.name, j)
+        if obj.layer is not None:
+            lh = len(obj.layer)
+            lw = {len(r) for r in obj.layer}
+            if lh != height or lw != {width}:
+                shape = f"{sorted(lw)[0] if len(lw) == 1 else 'ragged'}x{lh}"
+                bad(
+                    f"objectives.{j}.layer",
+                    f"layer is {shape} (WxH), the map is {width}x{height}",
+                )
+    contexts: set[str] = set()
+    for c, ctx in enumerate(spec.contexts):
+        if ctx.name in contexts:
+            bad(f"contexts.{c}.name", f"duplicate context name {ctx.name!r}")
+        contexts.add(ctx.name)
+        unknown = [nm for nm in ctx.order if nm not in names]
+        if unknown:
+            bad(f"contexts.{c}.order", f"unknown objective {unknown[0]!r}; have {list(names)}")
+        elif sorted(ctx.order) != sorted(names):
+            bad(
+                f"contexts.{c}.order",
+                f"order {ctx.order} is not a permutation of the objectives {list(names)}",
+            )
+    return out
+
+
+def resolve_order(
+    spec: ProblemSpec,
+    order: Sequence[int | str] | None,
+    context: str | None,
+    where: str = "body",
+) -> tuple[tuple[int, ...] | None, list[ErrorDetail]]:
+    """The order as objective indices (``None``: the objectives as listed), or the errors."""
+    names = [o.name for o in spec.objectives]
+    n = len(names)
+    if order is not None and context is not None:
+        return None, [
+            ErrorDetail(field=f"{where}.context", reason="give either 'order' or 'context'")
+        ]
+    if context is not None:
+        for ctx in spec.contexts:
+            if ctx.name == context:
+                return tuple(names.index(nm) for nm in ctx.order), []
+        have = [c.name for c in spec.contexts]
+        return None, [
+            ErrorDetail(
+                field=f"{where}.context", reason=f"unknown context {context!r}; have {have}"
+            )
+        ]
+    if order is None:
+        return None, []
+    idx: list[int] = []
+    for r, item in enumerate(order):
+        if isinstance(item, str):
+            if item not in names:
+                return None, [
+                    ErrorDetail(
+                        field=f"{where}.order.{r}",
+                        reason=f"unknown objective {item!r}; have {names}",
+                    )
+                ]
+            idx.append(names.index(item))
+        else:
+            idx.append(item)
+    if sorted(idx) != list(range(n)):
+        return None, [
+            ErrorDetail(
+                field=f"{where}.order",
+                reason=f"order {list(order)} is not a permutation of the objective indices"
+                f" 0..{n - 1} ({names})",
+            )
+        ]
+    return tuple(idx), []
+
+
+def to_problem(spec: ProblemSpec) -> MapfProblem:
+    """The planner's problem (raises :class:`planner.InvalidProblem` when malformed)."""
+    grid = Grid.from_strings(spec.grid)
+    shape = (grid.height, grid.width)
+    objs = tuple(
+        Objective(
+            o.name,
+            np.ones(shape) if o.layer is None else np.asarray(o.layer, dtype=np.float64),
+            o.wait_cost,
+        )
+        for o in spec.objectives
+    )
+    return MapfProblem(
+        grid,
+        CostModel(grid, objs),
+        tuple((int(x), int(y)) for x, y in spec.starts),
+        tuple((int(x), int(y)) for x, y in spec.goals),
+    )
+
+
+def result_json(res: PlanResult) -> dict[str, Any]:
+    """``mrcussp plan --json``'s object for ``res`` (the CLI's own function).
+
+    Imported by name at run time so that type-checking ``schemas`` does not descend into
+    the CLI package.
+    """
+    out: dict[str, Any] = importlib.import_module("mrcussp.cmd_plan").result_json(res)
+    return out
+
+
+def plan_response(res: PlanResult, time_limit: float, context: str | None = None) -> PlanResponse:
+    """The ``/plan`` answer: ``mrcussp plan --json`` plus the service's extra fields."""
+    body = result_json(res)
+    body["order_names"] = [res.objective_names[i] for i in res.order]
+    body["time_limit"] = time_limit
+    body["context"] = context
+    return PlanResponse.model_validate(body)
+
+
+def validate_response(violations: Sequence[Violation]) -> ValidateResponse:
+    return ValidateResponse(
+        valid=not violations,
+        violations=[
+            ViolationModel.model_validate(
+                {"kind": v.kind, "message": v.message, "robots": list(v.robots), "time": v.time}
+            )
+            for v in violations
+        ],
+    )

@@ -1,0 +1,110 @@
+"""``POST /plan``: request and answer, and the algorithm catalogue."""
+
+from __future__ import annotations
+
+import re
+from enum import Enum
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from schemas.common import XY, Model, Name, Number, SchemaVersion
+from schemas.problem import MAX_OBJECTIVES, ProblemSpec
+
+
+class Algorithm(str, Enum):
+    """Planner families a ``/plan`` may name (``bbmocbs-k`` is spelled ``bbmocbs-<k>``)."""
+
+    LCBS = "lcbs"
+    CBS = "cbs"
+    SCALARIZED = "scalarized"
+    MOCBS = "mocbs"
+    BBMOCBS_K = "bbmocbs-k"
+
+
+#: What ``?algorithm=`` accepts.
+ALGORITHM_PATTERN = r"^(lcbs|cbs|scalarized|mocbs|bbmocbs-[1-9][0-9]{0,3})$"
+_BBMOCBS = re.compile(r"^bbmocbs-([1-9][0-9]{0,3})$")
+
+
+def parse_algorithm(name: str) -> tuple[Algorithm, int | None]:
+    """``'bbmocbs-3'`` -> ``(Algorithm.BBMOCBS_K, 3)``; ``'lcbs'`` -> ``(Algorithm.LCBS, None)``.
+
+    Raises ``ValueError`` for a name outside :data:`ALGORITHM_PATTERN`.
+    """
+    m = _BBMOCBS.match(name)
+    if m:
+        return Algorithm.BBMOCBS_K, int(m.group(1))
+    return Algorithm(name), None
+
+
+class AlgorithmInfo(Model):
+    name: Algorithm
+    available: bool
+    description: str
+
+
+OrderSpec = Annotated[
+    list[Annotated[int, Field(ge=0, le=MAX_OBJECTIVES)]] | list[Name],
+    Field(min_length=1, max_length=MAX_OBJECTIVES),
+]
+
+
+class PlanRequest(Model):
+    """Plan the problem under one lexicographic order.
+
+    The order is ``order`` (objective indices or names, highest priority first), or the
+    order of the context named by ``context``, or by default the objectives as listed.
+    """
+
+    schema_version: SchemaVersion = 1
+    problem: ProblemSpec
+    order: OrderSpec | None = None
+    context: Name | None = None
+    time_limit: Annotated[float, Field(gt=0, le=86400, allow_inf_nan=False)] | None = Field(
+        default=None, description="seconds; the server caps it (see GET /healthz)"
+    )
+    max_expansions: Annotated[int, Field(ge=1, le=10**12)] | None = None
+    horizon: Annotated[int, Field(ge=1, le=10**6)] | None = Field(
+        default=None, description="cap on arrival times"
+    )
+
+
+class StatsModel(Model):
+    seconds: float
+    ct_expanded: int = 0
+    ct_generated: int = 0
+    low_level_searches: int = 0
+    low_level_expansions: int = 0
+    bypasses: int = 0
+    merges: int = 0
+    cardinal_conflicts: int = 0
+    semi_cardinal_conflicts: int = 0
+    target_conflicts: int = 0
+
+
+class PlanResponse(Model):
+    """The answer of ``/plan``; its keys are a superset of ``mrcussp plan --json``.
+
+    ``paths[i]`` lists robot i's cells ``[x, y]`` from its start (time 0) to its final
+    arrival; ``costs[i]`` and ``total`` are in the objectives' own order; ``lower_bound`` is
+    the best proven bound (the optimum when ``status`` is ``optimal``, possibly null on a
+    timeout).
+    """
+
+    schema_version: SchemaVersion = 1
+    status: Literal["optimal", "infeasible", "timeout"]
+    reason: Literal["solved", "exhausted", "deadline", "expansions"]
+    algorithm: str
+    objectives: list[str]
+    order: list[int]
+    order_names: list[str]
+    context: str | None = None
+    paths: list[list[XY]]
+    costs: list[list[Number]]
+    total: list[Number]
+    lower_bound: list[Number] | None
+    horizon: int | None
+    horizon_limited: bool
+    time_limit: float = Field(description="the budget the solve ran under, in seconds")
+    stats: StatsModel
