@@ -49,6 +49,7 @@ class ErrorResponse(Model):
         "not_found",
         "method_not_allowed",
         "overloaded",
+        "solver_crashed",
         "not_ready",
         "internal_error",
     ]

@@ -15,6 +15,7 @@ from typing import Any
 from pydantic import BaseModel
 
 from schemas.common import ErrorResponse
+from schemas.health import HealthResponse, ReadyResponse
 from schemas.messages import BeliefUpdate, Heartbeat, Observation, PlanAssignment, Pose
 from schemas.plan import AlgorithmInfo, PlanRequest, PlanResponse
 from schemas.problem import ProblemSpec
@@ -30,6 +31,8 @@ MODELS: dict[str, type[BaseModel]] = {
         ValidateResponse,
         AlgorithmInfo,
         ErrorResponse,
+        HealthResponse,
+        ReadyResponse,
         Pose,
         Observation,
         BeliefUpdate,

@@ -206,8 +206,15 @@ def result_json(res: PlanResult) -> dict[str, Any]:
 
 def plan_response(res: PlanResult, time_limit: float, context: str | None = None) -> PlanResponse:
     """The ``/plan`` answer: ``mrcussp plan --json`` plus the service's extra fields."""
-    body = result_json(res)
-    body["order_names"] = [res.objective_names[i] for i in res.order]
+    return plan_response_from_json(result_json(res), time_limit, context)
+
+
+def plan_response_from_json(
+    body: dict[str, Any], time_limit: float, context: str | None = None
+) -> PlanResponse:
+    """:func:`plan_response` from the CLI's JSON object (as a solver process returns it)."""
+    body = dict(body)
+    body["order_names"] = [body["objectives"][i] for i in body["order"]]
     body["time_limit"] = time_limit
     body["context"] = context
     return PlanResponse.model_validate(body)

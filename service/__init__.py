@@ -1,0 +1,1 @@
+"""The mrcussp planning service (FastAPI): ``mrcussp serve`` or ``service.app:create_app``."""

@@ -1,0 +1,58 @@
+"""The FastAPI application: ``create_app(settings)``; served by ``mrcussp serve``."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from service import errors
+from service.metrics import Registry
+from service.middleware import RequestContext
+from service.pool import SolverPool
+from service.routers import health, plan, validate
+from service.settings import Settings
+
+log = logging.getLogger("service.app")
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        pool = SolverPool(settings.workers, settings.queue_limit)
+        app.state.pool = pool
+        t0 = time.perf_counter()
+        try:
+            await pool.start()
+            log.info(
+                "service ready",
+                extra={"workers": settings.workers, "warmup_s": round(time.perf_counter() - t0, 3)},
+            )
+            yield
+        finally:
+            log.info("shutting down", extra={"busy": pool.busy})
+            await pool.close(settings.shutdown_grace)
+            log.info("stopped")
+
+    app = FastAPI(
+        title="mrcussp planning service",
+        version="1",
+        description="Lexicographic multi-robot planning (LCBS) over HTTP. Every error body is"
+        " an ErrorResponse naming the field and the reason.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.metrics = Registry()
+    app.state.started = time.monotonic()
+    errors.install(app)
+    for r in (plan.router, validate.router, health.router):
+        app.include_router(r)
+    app.add_middleware(
+        RequestContext, metrics=app.state.metrics, max_body_bytes=settings.max_body_bytes
+    )
+    return app

@@ -1,0 +1,31 @@
+"""Annotated dependencies shared by the routers (override ``get_settings`` in tests)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Request
+
+from service.metrics import Registry
+from service.pool import SolverPool
+from service.settings import Settings
+
+
+def get_settings(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def get_pool(request: Request) -> SolverPool:
+    pool: SolverPool = request.app.state.pool
+    return pool
+
+
+def get_metrics(request: Request) -> Registry:
+    metrics: Registry = request.app.state.metrics
+    return metrics
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+PoolDep = Annotated[SolverPool, Depends(get_pool)]
+MetricsDep = Annotated[Registry, Depends(get_metrics)]

@@ -1,0 +1,87 @@
+"""``GET /healthz`` (liveness, cheap), ``GET /readyz`` (workers up), ``GET /metrics``."""
+
+from __future__ import annotations
+
+import time
+from importlib.metadata import PackageNotFoundError, version
+
+from fastapi import APIRouter, Request
+from fastapi.responses import PlainTextResponse
+
+from schemas.common import ErrorResponse
+from schemas.health import HealthResponse, LimitsState, PoolState, ReadyResponse
+from service.deps import MetricsDep, PoolDep, SettingsDep
+from service.errors import ApiError
+
+router = APIRouter(tags=["health"])
+
+try:
+    VERSION = version("mrcussp")
+except PackageNotFoundError:  # running from a source tree
+    VERSION = "0+unknown"
+
+PROMETHEUS = "text/plain; version=0.0.4; charset=utf-8"
+
+
+@router.get("/healthz", response_model=HealthResponse)
+async def healthz(request: Request, settings: SettingsDep, pool: PoolDep) -> HealthResponse:
+    """Liveness: the event loop answers. Never waits for a solver."""
+    return HealthResponse(
+        status="ok",
+        version=VERSION,
+        uptime_seconds=time.monotonic() - request.app.state.started,
+        pool=PoolState(
+            workers=pool.size,
+            idle=pool.idle,
+            busy=pool.busy,
+            waiting=pool.waiting,
+            queue_limit=pool.queue_limit,
+            restarts=pool.restarts,
+            rejected=pool.rejected,
+        ),
+        limits=LimitsState(
+            default_time_limit=settings.default_time_limit,
+            max_time_limit=settings.max_time_limit,
+            max_body_bytes=settings.max_body_bytes,
+            max_cells=settings.max_cells,
+            max_side=settings.max_side,
+            max_robots=settings.max_robots,
+            max_objectives=settings.max_objectives,
+            max_path=settings.max_path,
+        ),
+    )
+
+
+@router.get(
+    "/readyz",
+    response_model=ReadyResponse,
+    responses={503: {"model": ErrorResponse, "description": "starting or shutting down"}},
+)
+async def readyz(pool: PoolDep) -> ReadyResponse:
+    """Readiness: every worker has started and the service is not shutting down."""
+    if not pool.ready or pool.closing:
+        raise ApiError(503, "not_ready", "solver pool not ready", headers={"Retry-After": "1"})
+    return ReadyResponse(ready=True)
+
+
+@router.get(
+    "/metrics",
+    response_class=PlainTextResponse,
+    responses={200: {"content": {PROMETHEUS: {"schema": {"type": "string"}}}}},
+)
+async def metrics(metrics: MetricsDep, pool: PoolDep) -> PlainTextResponse:
+    """Prometheus text exposition."""
+    lines = [metrics.render()]
+    for name, help_, value in (
+        ("mrcussp_pool_workers", "configured solver processes", pool.size),
+        ("mrcussp_pool_busy", "workers running a job", pool.busy),
+        ("mrcussp_pool_idle", "workers ready for a job", pool.idle),
+        ("mrcussp_pool_waiting", "requests waiting for a worker", pool.waiting),
+    ):
+        lines.append(f"# HELP {name} {help_}\n# TYPE {name} gauge\n{name} {value}\n")
+    for name, help_, value in (
+        ("mrcussp_pool_restarts_total", "workers killed and replaced", pool.restarts),
+        ("mrcussp_pool_rejected_total", "requests refused with 503", pool.rejected),
+    ):
+        lines.append(f"# HELP {name} {help_}\n# TYPE {name} counter\n{name} {value}\n")
+    return PlainTextResponse("".join(lines), media_type=PROMETHEUS)

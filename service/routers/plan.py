@@ -1,0 +1,138 @@
+"""``POST /plan`` and ``GET /algorithms``."""
+
+from __future__ import annotations
+
+import time
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query
+
+from planner.errors import InvalidProblem
+from schemas.common import ErrorDetail, ErrorResponse
+from schemas.mapping import check_problem, plan_response_from_json, resolve_order
+from schemas.plan import (
+    ALGORITHM_PATTERN,
+    AlgorithmInfo,
+    PlanRequest,
+    PlanResponse,
+    parse_algorithm,
+)
+from service import worker
+from service.algorithms import REGISTRY, available
+from service.deps import MetricsDep, PoolDep, SettingsDep
+from service.errors import ApiError, invalid
+from service.pool import Overloaded, PoolClosed, SolverPool, WorkerCrashed, WorkerTimeout
+from service.settings import Settings
+
+router = APIRouter(tags=["plan"])
+
+ERRORS: dict[int | str, dict[str, Any]] = {
+    422: {"model": ErrorResponse, "description": "bad input: the field and the reason"},
+    503: {"model": ErrorResponse, "description": "all workers busy and the queue full"},
+}
+
+
+async def run_job(pool: SolverPool, settings: Settings, fn: Any, *args: Any, timeout: float) -> Any:
+    """``pool.run`` with the pool's refusals turned into 503s (WorkerTimeout passes through)."""
+    try:
+        return await pool.run(fn, *args, timeout=timeout)
+    except Overloaded as exc:
+        raise ApiError(
+            503, "overloaded", str(exc), headers={"Retry-After": str(settings.retry_after)}
+        ) from None
+    except PoolClosed as exc:
+        raise ApiError(
+            503, "not_ready", str(exc), headers={"Retry-After": str(settings.retry_after)}
+        ) from None
+    except WorkerCrashed as exc:
+        raise ApiError(
+            503, "solver_crashed", str(exc), headers={"Retry-After": str(settings.retry_after)}
+        ) from None
+    except InvalidProblem as exc:  # a mistake the pre-checks missed: still the client's
+        raise invalid([ErrorDetail(field="body.problem", reason=str(exc))]) from None
+
+
+@router.get("/algorithms", response_model=list[AlgorithmInfo])
+async def algorithms() -> list[AlgorithmInfo]:
+    """Every algorithm ``/plan`` knows, and whether this server runs it."""
+    return list(REGISTRY.values())
+
+
+@router.post("/plan", response_model=PlanResponse, responses=ERRORS)
+async def plan(
+    body: PlanRequest,
+    settings: SettingsDep,
+    pool: PoolDep,
+    metrics: MetricsDep,
+    algorithm: Annotated[
+        str,
+        Query(pattern=ALGORITHM_PATTERN, description="lcbs, cbs, scalarized, mocbs, bbmocbs-<k>"),
+    ] = "lcbs",
+) -> PlanResponse:
+    """Plan a conflict-free joint path, lexicographically optimal under the chosen order.
+
+    Answers 200 with status ``optimal``, ``infeasible`` (proved: no plan) or ``timeout``
+    (budget spent; ``lower_bound`` is the best proven bound when the planner had one).
+    """
+    family, _k = parse_algorithm(algorithm)
+    if not REGISTRY[family].available:
+        raise invalid(
+            [
+                ErrorDetail(
+                    field="query.algorithm",
+                    reason=f"algorithm {algorithm!r} is not available on this server;"
+                    f" available: {', '.join(available())}",
+                )
+            ]
+        )
+    problem = body.problem
+    issues = check_problem(problem, settings.limits)
+    if issues:
+        raise invalid(issues)
+    order, issues = resolve_order(problem, body.order, body.context)
+    if issues:
+        raise invalid(issues)
+    budget = settings.budget(body.time_limit)
+    t0 = time.perf_counter()
+    try:
+        out = await run_job(
+            pool,
+            settings,
+            worker.solve,
+            problem,
+            family.value,
+            order,
+            budget,
+            body.max_expansions,
+            body.horizon,
+            timeout=budget + settings.grace_seconds,
+        )
+    except WorkerTimeout:
+        out = _overrun(body, family.value, order, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    metrics.solves.inc(algorithm=family.value, status=out["status"])
+    metrics.solve_seconds.observe(seconds, algorithm=family.value)
+    return plan_response_from_json(out, budget, body.context)
+
+
+def _overrun(
+    body: PlanRequest, algorithm: str, order: tuple[int, ...] | None, seconds: float
+) -> dict[str, Any]:
+    """The answer when the worker had to be killed: a timeout with no bound."""
+    names = [o.name for o in body.problem.objectives]
+    if algorithm == "cbs":
+        names, order = names[:1], (0,)
+    return {
+        "status": "timeout",
+        "reason": "deadline",
+        "algorithm": algorithm,
+        "objectives": names,
+        "order": list(order if order is not None else range(len(names))),
+        "paths": [],
+        "costs": [],
+        "total": [],
+        "lower_bound": None,
+        "horizon": body.horizon,
+        "horizon_limited": False,
+        "stats": {"seconds": seconds},
+    }

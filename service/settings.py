@@ -1,0 +1,57 @@
+"""Service settings, read from ``MRCUSSP_*`` environment variables (pydantic-settings)."""
+
+from __future__ import annotations
+
+import os
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from schemas.mapping import Limits
+
+
+def _default_workers() -> int:
+    return max(1, min(8, os.cpu_count() or 1))
+
+
+class Settings(BaseSettings):
+    """Every knob of the service; e.g. ``MRCUSSP_WORKERS=2 MRCUSSP_MAX_TIME_LIMIT=5``."""
+
+    model_config = SettingsConfigDict(env_prefix="MRCUSSP_", extra="ignore")
+
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    #: solver processes (``spawn``); each runs one solve at a time
+    workers: int = Field(default_factory=_default_workers, ge=1, le=64)
+    #: requests allowed to wait for a busy worker; one more gets 503 + Retry-After
+    queue_limit: int = Field(default=8, ge=0, le=10_000)
+    retry_after: int = Field(default=1, ge=1, le=3600, description="seconds, on a 503")
+    #: the budget of a solve that asks for none, and the cap on what a request may ask
+    default_time_limit: float = Field(default=10.0, gt=0)
+    max_time_limit: float = Field(default=60.0, gt=0)
+    #: wall-clock slack past the budget before a worker is killed and replaced
+    grace_seconds: float = Field(default=2.0, ge=0)
+    max_body_bytes: int = Field(default=4 * 1024 * 1024, ge=1024)
+    max_cells: int = Field(default=65_536, ge=1)
+    max_side: int = Field(default=1024, ge=1)
+    max_robots: int = Field(default=64, ge=1)
+    max_objectives: int = Field(default=8, ge=1)
+    max_path: int = Field(default=10_000, ge=1)
+    log_level: str = "info"
+    #: seconds the shutdown waits for running solves before killing the workers
+    shutdown_grace: float = Field(default=5.0, ge=0)
+
+    @property
+    def limits(self) -> Limits:
+        return Limits(
+            max_cells=self.max_cells,
+            max_side=self.max_side,
+            max_robots=self.max_robots,
+            max_objectives=self.max_objectives,
+            max_path=self.max_path,
+        )
+
+    def budget(self, requested: float | None) -> float:
+        """The time budget of one solve: what was asked, capped by the server."""
+        asked = self.default_time_limit if requested is None else requested
+        return min(asked, self.max_time_limit)
