@@ -55,7 +55,7 @@ class _Worker:
 
     def kill(self) -> None:
         """Kill the process at once (whatever it is doing) and drop the executor."""
-        procs = list(getattr(self.executor, "_processes", {}).values())
+        procs = list((getattr(self.executor, "_processes", None) or {}).values())
         for p in procs:
             try:
                 p.kill()
@@ -135,7 +135,6 @@ class SolverPool:
 
     @staticmethod
     def _stop(w: _Worker) -> None:
-        w.executor.shutdown(wait=False, cancel_futures=True)
         w.kill()
 
     # -- jobs -----------------------------------------------------------------------------

@@ -51,7 +51,9 @@ def solve(
     else:  # the service only dispatches available algorithms
         raise ValueError(f"algorithm {algorithm!r} is not available")
     if res.solved:
-        bad = validate_plan(problem, res.paths, res.costs)
+        # cbs optimises the first objective alone: its cost vectors are not the problem's
+        claimed = res.costs if algorithm == "lcbs" else None
+        bad = validate_plan(problem, res.paths, claimed)
         if bad:  # never expected: planner and validator are independent
             raise RuntimeError(f"plan failed validation: {bad[0].message}")
     return result_json(res)

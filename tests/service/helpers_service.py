@@ -1,0 +1,178 @@
+"""Helpers of the service tests: an in-process app (httpx ASGITransport, with its lifespan)
+and a real uvicorn subprocess on 127.0.0.1, both torn down on every path."""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from concurrent.futures import Future
+from pathlib import Path
+from typing import Any
+
+import httpx
+import jsonschema
+from anyio.from_thread import BlockingPortal, start_blocking_portal
+
+from schemas.export import json_schemas
+from service.app import create_app
+from service.settings import Settings
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: A corridor in which four robots must pass each other: LCBS runs for seconds on it.
+HARD = {
+    "grid": ["........", "@.@@@@.@"],
+    "starts": [[0, 0], [1, 0], [6, 0], [7, 0]],
+    "goals": [[7, 0], [6, 0], [1, 0], [0, 0]],
+}
+#: Coral first makes the top-row robot go around the obstacle.
+REEF = {
+    "grid": ["....", ".@@.", "...."],
+    "objectives": [
+        {"name": "time"},
+        {"name": "coral", "layer": [[0, 1, 1, 0], [0, 0, 0, 0], [0, 0, 0, 0]]},
+    ],
+    "contexts": [{"name": "reef", "order": ["coral", "time"]}],
+    "starts": [[0, 0]],
+    "goals": [[3, 0]],
+}
+
+
+def make_settings(**over: Any) -> Settings:
+    base: dict[str, Any] = dict(
+        workers=1,
+        queue_limit=4,
+        default_time_limit=5.0,
+        max_time_limit=10.0,
+        grace_seconds=2.0,
+        max_body_bytes=64 * 1024,
+        max_cells=1024,
+        max_side=64,
+        max_robots=16,
+        max_objectives=4,
+        max_path=2000,
+        shutdown_grace=1.0,
+    )
+    base.update(over)
+    return Settings(_env_file=None, **base)
+
+
+class InProcess:
+    """Synchronous façade over an ``httpx.AsyncClient`` on the ASGI app, run by a portal."""
+
+    def __init__(self, portal: BlockingPortal, client: httpx.AsyncClient, app: Any) -> None:
+        self.portal, self.client, self.app = portal, client, app
+
+    def request(self, method: str, url: str, **kw: Any) -> httpx.Response:
+        return self.portal.call(functools.partial(self.client.request, method, url, **kw))
+
+    def submit(self, method: str, url: str, **kw: Any) -> Future[httpx.Response]:
+        return self.portal.start_task_soon(
+            functools.partial(self.client.request, method, url, **kw)
+        )
+
+    def get(self, url: str, **kw: Any) -> httpx.Response:
+        return self.request("GET", url, **kw)
+
+    def post(self, url: str, **kw: Any) -> httpx.Response:
+        return self.request("POST", url, **kw)
+
+
+@contextlib.contextmanager
+def in_process(settings: Settings) -> Iterator[InProcess]:
+    app = create_app(settings)
+    with start_blocking_portal() as portal:
+        with portal.wrap_async_context_manager(app.router.lifespan_context(app)):
+            client = httpx.AsyncClient(
+                transport=httpx.ASGITransport(app=app), base_url="http://inproc", timeout=60
+            )
+            try:
+                yield InProcess(portal, client, app)
+            finally:
+                portal.call(client.aclose)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Server:
+    def __init__(self, proc: subprocess.Popen[bytes], url: str, log: Path) -> None:
+        self.proc, self.url, self.log = proc, url, log
+
+    def logs(self) -> list[dict[str, Any]]:
+        out = []
+        for line in self.log.read_text().splitlines():
+            with contextlib.suppress(ValueError):
+                out.append(json.loads(line))
+        return out
+
+
+@contextlib.contextmanager
+def uvicorn_server(tmp: Path, env: dict[str, str] | None = None) -> Iterator[Server]:
+    """``mrcussp serve`` in a subprocess on a free loopback port; killed on teardown."""
+    port = free_port()
+    log = tmp / f"serve-{port}.log"
+    full_env = {**os.environ, "MRCUSSP_WORKERS": "1", "MRCUSSP_SHUTDOWN_GRACE": "1"}
+    full_env.update(env or {})
+    with open(log, "wb") as fh:
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "mrcussp.cli",
+                "serve",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+            ],
+            cwd=ROOT,
+            env=full_env,
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+        )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(f"server exited early:\n{log.read_text()}")
+            try:
+                if httpx.get(f"{url}/readyz", timeout=2).status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"server not ready in 60 s:\n{log.read_text()}")
+            time.sleep(0.1)
+        yield Server(proc, url, log)
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=5)
+
+
+@functools.cache
+def _schemas() -> dict[str, dict[str, Any]]:
+    return json_schemas()
+
+
+def assert_schema(name: str, body: Any) -> None:
+    """``body`` validates against the exported JSON Schema of model ``name``."""
+    schema = _schemas()[name]
+    jsonschema.Draft202012Validator(schema).validate(body)
