@@ -82,6 +82,14 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400:  # FastAPI's "error parsing the body" (e.g. bad UTF-8)
+            reason = f"{exc.detail}: the body must be UTF-8 JSON"
+            return error_json(
+                422,
+                "invalid_request",
+                f"body: {reason}",
+                [ErrorDetail(field="body", reason=reason)],
+            )
         code = _CODES.get(
             exc.status_code, "invalid_request" if exc.status_code < 500 else "internal_error"
         )

@@ -216,8 +216,9 @@ def test_plan_body_too_large(api: InProcess) -> None:
     assert_422(r, r.json(), "body", "exceeds 65536 bytes")
 
 
-def test_plan_malformed_json(api: InProcess) -> None:
-    r = api.post("/plan", content=b"{not json", headers={"content-type": "application/json"})
+@pytest.mark.parametrize("raw", [b"{not json", b"\xff\xfe", b""])
+def test_plan_malformed_json(api: InProcess, raw: bytes) -> None:
+    r = api.post("/plan", content=raw, headers={"content-type": "application/json"})
     assert r.status_code == 422 and r.json()["details"][0]["field"].startswith("body")
     assert_schema("ErrorResponse", r.json())
 
