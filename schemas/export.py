@@ -15,6 +15,7 @@ from typing import Any
 from pydantic import BaseModel
 
 from schemas.common import ErrorResponse
+from schemas.domain import DomainDetail, DomainSummary
 from schemas.health import HealthResponse, ReadyResponse
 from schemas.messages import BeliefUpdate, Heartbeat, Observation, PlanAssignment, Pose
 from schemas.plan import AlgorithmInfo, PlanRequest, PlanResponse
@@ -32,6 +33,8 @@ MODELS: dict[str, type[BaseModel]] = {
         AlgorithmInfo,
         ErrorResponse,
         HealthResponse,
+        DomainSummary,
+        DomainDetail,
         ReadyResponse,
         Pose,
         Observation,

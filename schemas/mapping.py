@@ -18,11 +18,13 @@ from typing import Any
 import numpy as np
 
 from planner import CostModel, Grid, MapfProblem, Objective, PlanResult
+from planner.domain import Domain
 from planner.grid import BLOCKED_CHARS, PASSABLE_CHARS
 from planner.validate import Violation
 from schemas.common import ErrorDetail
+from schemas.domain import DomainDetail, DomainSummary, LandmarkModel
 from schemas.plan import PlanResponse
-from schemas.problem import ProblemSpec
+from schemas.problem import ContextSpec, ObjectiveSpec, ProblemSpec
 from schemas.validate import ValidateResponse, ViolationModel
 
 
@@ -229,4 +231,93 @@ def validate_response(violations: Sequence[Violation]) -> ValidateResponse:
             )
             for v in violations
         ],
+    )
+
+
+# -- domains --------------------------------------------------------------------------------
+def _grid_rows(domain: Domain) -> list[str]:
+    g = domain.grid.passable
+    return ["".join("." if v else "@" for v in row) for row in g.tolist()]
+
+
+def _num(v: float) -> float | int:
+    return int(v) if float(v).is_integer() else float(v)
+
+
+def domain_problem(domain: Domain) -> ProblemSpec:
+    """The domain as an inline problem with all its robots (stage-2 starts and goals)."""
+    return ProblemSpec(
+        grid=_grid_rows(domain),
+        objectives=[
+            ObjectiveSpec(
+                name=o.name,
+                layer=[[_num(v) for v in row] for row in o.layer.tolist()],
+                wait_cost=o.wait_cost,
+            )
+            for o in domain.costs.objectives
+        ],
+        contexts=[ContextSpec(name=c.name, order=list(c.order)) for c in domain.contexts],
+        starts=list(domain.starts),
+        goals=list(domain.goals),
+    )
+
+
+def with_robots(
+    spec: ProblemSpec, robots: int | None, where: str = "body.domain.robots"
+) -> tuple[ProblemSpec, list[ErrorDetail]]:
+    """``spec`` restricted to its first ``robots`` robots."""
+    have = len(spec.starts)
+    if robots is None:
+        return spec, []
+    if robots > have:
+        return spec, [
+            ErrorDetail(field=where, reason=f"{robots} robots asked; the domain defines {have}")
+        ]
+    return spec.model_copy(
+        update={"starts": spec.starts[:robots], "goals": spec.goals[:robots]}
+    ), []
+
+
+def domain_summary(domain: Domain) -> DomainSummary:
+    return DomainSummary(
+        name=domain.name,
+        description=domain.description,
+        width=domain.grid.width,
+        height=domain.grid.height,
+        objectives=list(domain.costs.names),
+        contexts=[ContextSpec(name=c.name, order=list(c.order)) for c in domain.contexts],
+        landmarks=len(domain.landmarks),
+        max_robots=domain.max_robots,
+        slip=domain.slip,
+    )
+
+
+def domain_detail(domain: Domain, layers: bool = False) -> DomainDetail:
+    prior = domain.prior
+    spec = domain_problem(domain) if layers else None
+    return DomainDetail(
+        name=domain.name,
+        description=domain.description,
+        width=domain.grid.width,
+        height=domain.grid.height,
+        grid=_grid_rows(domain),
+        objectives=spec.objectives
+        if spec is not None
+        else [ObjectiveSpec(name=o.name, wait_cost=o.wait_cost) for o in domain.costs.objectives],
+        contexts=[ContextSpec(name=c.name, order=list(c.order)) for c in domain.contexts],
+        prior={c: prior.prob(c) for c in domain.context_names},
+        landmarks=[
+            LandmarkModel(
+                name=lm.name,
+                cell=lm.cell,
+                configuration=lm.configuration.value,
+                team_size=lm.team_size,
+                slots=list(lm.slots),
+                observations=[[c for c in domain.context_names if c in m] for m in lm.observations],
+            )
+            for lm in domain.landmarks
+        ],
+        starts=list(domain.starts),
+        goals=list(domain.goals),
+        slip=domain.slip,
     )

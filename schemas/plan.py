@@ -6,9 +6,10 @@ import re
 from enum import Enum
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from schemas.common import XY, Model, Name, Number, SchemaVersion
+from schemas.domain import DomainRef
 from schemas.problem import MAX_OBJECTIVES, ProblemSpec
 
 
@@ -53,12 +54,14 @@ OrderSpec = Annotated[
 class PlanRequest(Model):
     """Plan the problem under one lexicographic order.
 
+    The problem is inline (``problem``) or a built-in domain (``domain``): exactly one.
     The order is ``order`` (objective indices or names, highest priority first), or the
     order of the context named by ``context``, or by default the objectives as listed.
     """
 
     schema_version: SchemaVersion = 1
-    problem: ProblemSpec
+    problem: ProblemSpec | None = None
+    domain: DomainRef | None = None
     order: OrderSpec | None = None
     context: Name | None = None
     time_limit: Annotated[float, Field(gt=0, le=86400, allow_inf_nan=False)] | None = Field(
@@ -68,6 +71,12 @@ class PlanRequest(Model):
     horizon: Annotated[int, Field(ge=1, le=10**6)] | None = Field(
         default=None, description="cap on arrival times"
     )
+
+    @model_validator(mode="after")
+    def _one_problem(self) -> PlanRequest:
+        if (self.problem is None) == (self.domain is None):
+            raise ValueError("give exactly one of 'problem' (inline) and 'domain' (built-in)")
+        return self
 
 
 class StatsModel(Model):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import time
 from collections.abc import AsyncIterator
@@ -10,10 +11,11 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from service import errors
+from service.domains import DomainStore
 from service.metrics import Registry
 from service.middleware import RequestContext
 from service.pool import SolverPool
-from service.routers import health, plan, validate
+from service.routers import domains, health, plan, validate
 from service.settings import Settings
 
 log = logging.getLogger("service.app")
@@ -28,7 +30,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.pool = pool
         t0 = time.perf_counter()
         try:
-            await pool.start()
+            app.state.domains, _ = await asyncio.gather(
+                asyncio.to_thread(DomainStore.load), pool.start()
+            )
             log.info(
                 "service ready",
                 extra={"workers": settings.workers, "warmup_s": round(time.perf_counter() - t0, 3)},
@@ -50,7 +54,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.metrics = Registry()
     app.state.started = time.monotonic()
     errors.install(app)
-    for r in (plan.router, validate.router, health.router):
+    app.state.domains = DomainStore()
+    for r in (plan.router, validate.router, domains.router, health.router):
         app.include_router(r)
     app.add_middleware(
         RequestContext, metrics=app.state.metrics, max_body_bytes=settings.max_body_bytes

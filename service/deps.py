@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
+from service.domains import DomainStore
 from service.metrics import Registry
 from service.pool import SolverPool
 from service.settings import Settings
@@ -26,6 +27,12 @@ def get_metrics(request: Request) -> Registry:
     return metrics
 
 
+def get_domains(request: Request) -> DomainStore:
+    store: DomainStore = request.app.state.domains
+    return store
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 PoolDep = Annotated[SolverPool, Depends(get_pool)]
 MetricsDep = Annotated[Registry, Depends(get_metrics)]
+DomainsDep = Annotated[DomainStore, Depends(get_domains)]

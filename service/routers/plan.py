@@ -9,7 +9,7 @@ from fastapi import APIRouter, Query
 
 from planner.errors import InvalidProblem
 from schemas.common import ErrorDetail, ErrorResponse
-from schemas.mapping import check_problem, plan_response_from_json, resolve_order
+from schemas.mapping import check_problem, plan_response_from_json, resolve_order, with_robots
 from schemas.plan import (
     ALGORITHM_PATTERN,
     AlgorithmInfo,
@@ -17,9 +17,11 @@ from schemas.plan import (
     PlanResponse,
     parse_algorithm,
 )
+from schemas.problem import ProblemSpec
 from service import worker
 from service.algorithms import REGISTRY, available
-from service.deps import MetricsDep, PoolDep, SettingsDep
+from service.deps import DomainsDep, MetricsDep, PoolDep, SettingsDep
+from service.domains import DomainStore
 from service.errors import ApiError, invalid
 from service.pool import Overloaded, PoolClosed, SolverPool, WorkerCrashed, WorkerTimeout
 from service.settings import Settings
@@ -64,6 +66,7 @@ async def plan(
     settings: SettingsDep,
     pool: PoolDep,
     metrics: MetricsDep,
+    store: DomainsDep,
     algorithm: Annotated[
         str,
         Query(pattern=ALGORITHM_PATTERN, description="lcbs, cbs, scalarized, mocbs, bbmocbs-<k>"),
@@ -85,7 +88,7 @@ async def plan(
                 )
             ]
         )
-    problem = body.problem
+    problem = _problem(body, store)
     issues = check_problem(problem, settings.limits)
     if issues:
         raise invalid(issues)
@@ -108,18 +111,44 @@ async def plan(
             timeout=budget + settings.grace_seconds,
         )
     except WorkerTimeout:
-        out = _overrun(body, family.value, order, time.perf_counter() - t0)
+        out = _overrun(problem, body, family.value, order, time.perf_counter() - t0)
     seconds = time.perf_counter() - t0
     metrics.solves.inc(algorithm=family.value, status=out["status"])
     metrics.solve_seconds.observe(seconds, algorithm=family.value)
     return plan_response_from_json(out, budget, body.context)
 
 
+def _problem(body: PlanRequest, store: DomainStore) -> ProblemSpec:
+    """The inline problem, or the built-in domain's with its first ``robots`` robots."""
+    if body.problem is not None:
+        return body.problem
+    assert body.domain is not None  # the model guarantees one of the two
+    base = store.problems.get(body.domain.name)
+    if base is None:
+        have = ", ".join(store.names()) or "none"
+        raise invalid(
+            [
+                ErrorDetail(
+                    field="body.domain.name",
+                    reason=f"unknown built-in domain {body.domain.name!r}; have {have}",
+                )
+            ]
+        )
+    spec, issues = with_robots(base, body.domain.robots)
+    if issues:
+        raise invalid(issues)
+    return spec
+
+
 def _overrun(
-    body: PlanRequest, algorithm: str, order: tuple[int, ...] | None, seconds: float
+    problem: ProblemSpec,
+    body: PlanRequest,
+    algorithm: str,
+    order: tuple[int, ...] | None,
+    seconds: float,
 ) -> dict[str, Any]:
     """The answer when the worker had to be killed: a timeout with no bound."""
-    names = [o.name for o in body.problem.objectives]
+    names = [o.name for o in problem.objectives]
     if algorithm == "cbs":
         names, order = names[:1], (0,)
     return {

@@ -34,7 +34,7 @@ def test_committed_json_schemas_are_current() -> None:
 
 def test_every_top_level_model_is_versioned() -> None:
     for name, model in MODELS.items():
-        if name in {"ProblemSpec", "AlgorithmInfo", "ErrorResponse"}:
+        if name in {"ProblemSpec", "AlgorithmInfo", "ErrorResponse", "DomainSummary"}:  # parts
             continue
         assert "schema_version" in model.model_fields, name
 
