@@ -43,7 +43,7 @@ class ArviPolicy:
         lms = self.domain.landmarks
         value = {}
         for i, lm in enumerate(lms):
-            if i in state.failed:
+            if i in state.failed or i in state.observed:
                 continue
             red = entropy_reduction(state.belief, lm.observations)
             if red > EPS:

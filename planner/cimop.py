@@ -152,11 +152,15 @@ class CimopPolicy:
         self.cache = DistanceCache(domain.grid)
         self.concurrent = concurrent
 
-    def ranked(self, belief: Belief, failed: frozenset[int]) -> list[tuple[float, int]]:
-        """Informative landmarks by expected reduction under ``belief`` (highest first)."""
+    def ranked(self, belief: Belief, skip: frozenset[int] = frozenset()) -> list[tuple[float, int]]:
+        """Informative landmarks by expected reduction under ``belief`` (highest first).
+
+        ``skip``: landmarks already observed (the same team would observe the same member
+        again) or whose slots could not be reached.
+        """
         out = []
         for i, lm in enumerate(self.domain.landmarks):
-            if self.n_l[i] == 0 or i in failed:
+            if self.n_l[i] == 0 or i in skip:
                 continue
             red = entropy_reduction(belief, lm.observations)
             if red > EPS:
@@ -166,7 +170,7 @@ class CimopPolicy:
 
     def targets(self, state: InferenceState, rng: random.Random) -> Targets | None:
         del rng  # CIMOP is deterministic
-        ranked = self.ranked(state.belief, state.failed)
+        ranked = self.ranked(state.belief, state.failed | state.observed)
         free = list(range(len(state.positions)))
         cells: dict[int, XY] = {}
         chosen: list[int] = []

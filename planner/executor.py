@@ -94,6 +94,7 @@ class InferenceState:
     round: int
     attempts: tuple[int, ...]  #: per landmark, how many rounds targeted it
     failed: frozenset[int]  #: landmarks whose targets could not be planned
+    observed: frozenset[int] = frozenset()  #: landmarks already observed (same result again)
 
 
 class Stage1Policy(Protocol):
@@ -317,7 +318,13 @@ def run_inference(
             status = InferenceStatus.UNDETERMINED
             break
         state = InferenceState(
-            domain, belief, positions, rounds, tuple(attempts), frozenset(failed)
+            domain,
+            belief,
+            positions,
+            rounds,
+            tuple(attempts),
+            frozenset(failed),
+            frozenset(domain.landmark_index(o.landmark) for o in obs_log),
         )
         tg = policy.targets(state, rng_policy)
         if tg is None:
