@@ -52,7 +52,7 @@ import heapq
 import itertools
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from planner.budget import Budget, BudgetExceeded
 from planner.constraints import AgentConstraints, ConflictTable, Constraint, Kind
@@ -69,13 +69,18 @@ class LcbsConfig:
     """Tuning knobs; the defaults are what ``bench/`` measured best."""
 
     #: merge two (meta-)agents after this many splits between them on one branch
-    merge_threshold: int = 8
+    merge_threshold: int = 3
     #: CBSH-style lower bound from a matching of cardinal conflicts
     heuristic: bool = True
     bypass: bool = True
     target_reasoning: bool = True
     #: conflicts per node whose children are evaluated (for cardinality and the bound)
     max_evaluated: int = 64
+    #: weighted pairwise dependency bound (Li et al. IJCAI 2019): solve a conflicting pair
+    #: alone with a small CBS and use its exact joint increase (or that CBS's lower bound)
+    pairwise: bool = True
+    #: low-level expansion budget of each pairwise sub-search
+    pairwise_expansions: int = 2_000
     horizon: int | None = None
 
 
@@ -109,6 +114,28 @@ class _Eval:
     def cardinality(self) -> int:
         """2 cardinal, 1 semi-cardinal, 0 non-cardinal."""
         return sum(1 for d in self.deltas if d is None or d > 0)
+
+
+#: sentinel bound for a node that contains a pair with no joint plan
+_INFEASIBLE_PAIR = -1
+
+
+def _relabel(cl: ConsList, agent: int) -> ConsList:
+    items = []
+    while cl is not None:
+        items.append(replace(cl[0], agent=agent))
+        cl = cl[1]
+    out: ConsList = None
+    for c in reversed(items):
+        out = (c, out)
+    return out
+
+
+def _priority(e: _Eval) -> tuple[int, int]:
+    card = e.cardinality
+    if card < 2:
+        return (card, 0)
+    return (card, min(d for d in e.deltas if d is not None))
 
 
 class _Node:
@@ -185,12 +212,18 @@ class _Solver:
         time_limit: float | None,
         max_expansions: int | None,
         config: LcbsConfig,
+        env: LowLevelEnv | None = None,
+        init_cons: tuple[ConsList, ...] | None = None,
     ) -> None:
         self.problem = problem
         self.order = problem.costs.order(order)
         self.config = config
         self.budget = Budget(time_limit, max_expansions)
-        self.env = LowLevelEnv(problem.grid, self.order, problem.costs, config.horizon)
+        if env is None:
+            env = LowLevelEnv(problem.grid, self.order, problem.costs, config.horizon)
+        self.env = env
+        self.init_cons = init_cons
+        self.pair_cache: dict[tuple[int, int], int | None] = {}
         self.size = problem.grid.size
         self.starts = problem.start_cells
         self.goals = problem.goal_cells
@@ -214,20 +247,25 @@ class _Solver:
 
     # -- entry point ----------------------------------------------------------------------
     def run(self) -> PlanResult:
+        status, reason, node, bound = self.search()
+        return self._result(status, reason, node, bound)
+
+    def search(self) -> tuple[Status, StopReason, _Node | None, int | None]:
+        """Best-first search of the CT: (status, reason, solution node, packed bound)."""
         open_: list[tuple[int, int, int, _Node]] = []
-        floor: int | None = None
+        current: int | None = None
         try:
             root = self._root()
             if root is None:
-                return self._result(Status.INFEASIBLE, StopReason.EXHAUSTED)
+                return Status.INFEASIBLE, StopReason.EXHAUSTED, None, None
             self._push(open_, root)
             while open_:
                 f, _, _, node = heapq.heappop(open_)
-                floor = f
+                current = f
                 self.stats["ct_expanded"] += 1
                 self.budget.check()
                 if not node.conflicts:
-                    return self._result(Status.OPTIMAL, StopReason.SOLVED, node, node.total)
+                    return Status.OPTIMAL, StopReason.SOLVED, node, node.total
                 if node.evals is None:
                     if not self._evaluate(node):
                         continue  # some conflict cannot be resolved: empty subtree
@@ -236,14 +274,13 @@ class _Solver:
                         continue
                 for child in self._expand(node):
                     self._push(open_, child)
-            return self._result(Status.INFEASIBLE, StopReason.EXHAUSTED)
+                current = None
+            return Status.INFEASIBLE, StopReason.EXHAUSTED, None, None
         except BudgetExceeded as exc:
-            bound = (
-                min(x for x in (floor, open_[0][0] if open_ else None) if x is not None)
-                if (floor is not None or open_)
-                else None
-            )
-            return self._result(Status.TIMEOUT, exc.reason, None, bound)
+            # each CT node's f bounds its subtree from below, and OPEN plus the node being
+            # expanded hold every solution, so the smallest of their f values is a bound
+            cands = [x[0] for x in open_[:1]] + ([current] if current is not None else [])
+            return Status.TIMEOUT, exc.reason, None, min(cands) if cands else None
 
     def _push(self, open_: list[tuple[int, int, int, _Node]], node: _Node) -> None:
         self.stats["ct_generated"] += 1
@@ -254,11 +291,11 @@ class _Solver:
         paths: list[tuple[int, ...]] = []
         for i in range(self.k):
             table = ConflictTable.build(paths, self.size)
-            sp = self._plan_single(i, None, table)
+            sp = self._plan_single(i, self.init_cons[i] if self.init_cons else None, table)
             if sp is None:
                 return None
             paths.append(sp.cells)
-        cons: tuple[ConsList, ...] = (None,) * self.k
+        cons: tuple[ConsList, ...] = self.init_cons or (None,) * self.k
         return self._make(cons, tuple(range(self.k)), tuple(paths), tuple(range(self.k)), {})
 
     def _make(
@@ -409,7 +446,10 @@ class _Solver:
             evals.append(_Eval(c, cons, plans, (deltas[0], deltas[1])))
         node.evals = evals
         if self.config.heuristic:
-            node.h = self._matching_bound(node, evals)
+            h = self._matching_bound(node, evals)
+            if h == _INFEASIBLE_PAIR:
+                return False
+            node.h = h
         return True
 
     def _matching_bound(self, node: _Node, evals: list[_Eval]) -> int:
@@ -423,7 +463,14 @@ class _Solver:
             if e.cardinality < 2:
                 continue
             d = [x for x in e.deltas if x is not None]
-            cands.append((min(d), node.groups[e.conflict.a], node.groups[e.conflict.b]))
+            a, b = e.conflict.a, e.conflict.b
+            w = min(d)
+            if self.config.pairwise and node.groups[a] == a and node.groups[b] == b:
+                pw = self._pair_increase(node, a, b)
+                if pw is None:
+                    return _INFEASIBLE_PAIR
+                w = max(w, pw)
+            cands.append((w, node.groups[a], node.groups[b]))
         cands.sort(key=lambda x: -x[0])
         used: set[int] = set()
         h = 0
@@ -435,11 +482,54 @@ class _Solver:
             h += w
         return h
 
+    def _pair_increase(self, node: _Node, a: int, b: int) -> int | None:
+        """Lower bound on the joint cost increase of singletons ``a`` and ``b`` alone.
+
+        A two-agent LCBS under both agents' constraints, ignoring everyone else: its optimum
+        (or its lower bound when its small budget runs out) minus the two current costs.
+        ``None`` when the pair has no joint plan at all.
+        """
+        if a > b:
+            a, b = b, a
+        key = (node.cids[a], node.cids[b])
+        if key not in self.pair_cache:
+            sub_problem = MapfProblem(
+                self.problem.grid,
+                self.problem.costs,
+                (self.problem.starts[a], self.problem.starts[b]),
+                (self.problem.goals[a], self.problem.goals[b]),
+            )
+            remaining = None
+            if self.budget.seconds is not None:
+                remaining = max(self.budget.deadline - time.monotonic(), 0.0)
+            sub = _Solver(
+                sub_problem,
+                self.order.ranks,
+                remaining,
+                self.config.pairwise_expansions,
+                replace(self.config, pairwise=False),
+                env=self.env,
+                init_cons=(_relabel(node.cons[a], 0), _relabel(node.cons[b], 1)),
+            )
+            status, _, _, bound = sub.search()
+            self.stats["low_level_searches"] += sub.stats["low_level_searches"]
+            self.budget.charge(sub.budget.expansions)
+            if status is Status.INFEASIBLE:
+                self.pair_cache[key] = None
+            else:  # a sub-search stopped before any bound falls back to no increase
+                self.pair_cache[key] = node.costs[a] + node.costs[b] if bound is None else bound
+        value = self.pair_cache[key]
+        if value is None:
+            return None
+        return value - node.costs[a] - node.costs[b]
+
     def _expand(self, node: _Node) -> list[_Node]:
         """Children of ``node``; bypassing or merging may instead return one new node."""
         cfg = self.config
         assert node.evals is not None
-        best = max(node.evals, key=lambda e: e.cardinality)  # first of the best class
+        # most cardinal first; among cardinal ones the costliest to resolve (it raises the
+        # bound most), then the earliest (evals are in time order and max keeps the first)
+        best = max(node.evals, key=_priority)
         c = best.conflict
         ga, gb = node.groups[c.a], node.groups[c.b]
         pk = (min(ga, gb), max(ga, gb))
