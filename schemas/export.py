@@ -17,6 +17,7 @@ from pydantic import BaseModel
 from schemas.common import ErrorResponse
 from schemas.domain import DomainDetail, DomainSummary
 from schemas.health import HealthResponse, ReadyResponse
+from schemas.infer import InferRequest, InferResponse
 from schemas.messages import BeliefUpdate, Heartbeat, Observation, PlanAssignment, Pose
 from schemas.plan import AlgorithmInfo, PlanRequest, PlanResponse
 from schemas.problem import ProblemSpec
@@ -35,6 +36,8 @@ MODELS: dict[str, type[BaseModel]] = {
         HealthResponse,
         DomainSummary,
         DomainDetail,
+        InferRequest,
+        InferResponse,
         ReadyResponse,
         Pose,
         Observation,

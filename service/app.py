@@ -15,7 +15,7 @@ from service.domains import DomainStore
 from service.metrics import Registry
 from service.middleware import RequestContext
 from service.pool import SolverPool
-from service.routers import domains, health, plan, validate
+from service.routers import domains, health, infer, plan, validate
 from service.settings import Settings
 
 log = logging.getLogger("service.app")
@@ -55,7 +55,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.started = time.monotonic()
     errors.install(app)
     app.state.domains = DomainStore()
-    for r in (plan.router, validate.router, domains.router, health.router):
+    for r in (plan.router, validate.router, infer.router, domains.router, health.router):
         app.include_router(r)
     app.add_middleware(
         RequestContext, metrics=app.state.metrics, max_body_bytes=settings.max_body_bytes

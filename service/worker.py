@@ -3,7 +3,9 @@ arguments and return plain data. Nothing here touches the event loop."""
 
 from __future__ import annotations
 
+import functools
 import os
+import random
 import signal
 import time
 from typing import Any
@@ -71,3 +73,153 @@ def validate(
         {"kind": v.kind, "message": v.message, "robots": list(v.robots), "time": v.time}
         for v in validate_plan(problem, paths, costs)
     ]
+
+
+@functools.cache
+def _domain(name: str) -> Any:
+    from planner.builtin import load_builtin
+
+    return load_builtin(name)
+
+
+def infer(
+    name: str,
+    algorithm: str,
+    positions: list[tuple[int, int]],
+    belief: dict[str, float] | None,
+    observed: list[str],
+    simulate: dict[str, Any] | None,
+    time_limit: float,
+) -> dict[str, Any]:
+    """One stage-1 round from the given state, or (``simulate``) a whole inference run."""
+    from planner.belief import Belief, entropy, observe, update
+    from planner.costs import CostModel
+    from planner.executor import InferenceState, Limits, plan_moves, run_inference
+    from planner.pipeline import make_policy
+    from planner.result import Status
+
+    t0 = time.perf_counter()
+    dom = _domain(name)
+    starts = tuple((int(x), int(y)) for x, y in positions)
+    policy = make_policy(algorithm, dom, len(starts))
+
+    def as_dict(b: Belief) -> dict[str, float]:
+        return dict(zip(b.contexts, b.probs, strict=True))
+
+    if simulate is not None:
+        res = run_inference(
+            dom,
+            policy,
+            simulate["true_context"],
+            starts,
+            slip=simulate["slip"],
+            seed=simulate["seed"],
+            limits=Limits(stage1_seconds=time_limit),
+        )
+        done = res.belief.collapsed
+        return {
+            "mode": "simulate",
+            "algorithm": algorithm,
+            "status": res.status.value,
+            "belief": as_dict(res.belief),
+            "entropy": entropy(res.belief),
+            "inferred_context": res.inferred_context if done else None,
+            "order": list(dom.order_names(res.inferred_context)) if done else None,
+            "paths": [list(p) for p in res.trajectories],
+            "entropy_trace": list(res.entropy_trace),
+            "cumulative_entropy": res.cumulative_entropy,
+            "observations": [
+                {"time": o.time, "landmark": o.landmark, "observation": list(o.member)}
+                for o in res.observations
+            ],
+            "rounds": res.rounds,
+            "seconds": time.perf_counter() - t0,
+        }
+
+    b = (
+        dom.prior
+        if belief is None
+        else Belief(dom.context_names, tuple(belief.get(c, 0.0) for c in dom.context_names))
+    )
+    out: dict[str, Any] = {
+        "mode": "round",
+        "algorithm": algorithm,
+        "belief": as_dict(b),
+        "entropy": entropy(b),
+        "inferred_context": None,
+        "order": None,
+    }
+    if b.collapsed:
+        ctx = b.most_likely()
+        out.update(
+            status="collapsed",
+            inferred_context=ctx,
+            order=list(dom.order_names(ctx)),
+            seconds=time.perf_counter() - t0,
+        )
+        return out
+    failed = {dom.landmark_index(nm) for nm in observed}
+    rng = random.Random(0)
+    unit = CostModel.unit(dom.grid)
+    status = "undetermined"
+    plan = None
+    targets = None
+    for _ in range(len(dom.landmarks) + 1):  # drop landmarks whose slots cannot be reached
+        state = InferenceState(dom, b, starts, 0, (0,) * len(dom.landmarks), frozenset(failed))
+        targets = policy.targets(state, rng)
+        if targets is None:
+            break
+        left = time_limit - (time.perf_counter() - t0)
+        if left <= 0:
+            status = "timeout"
+            break
+        res = plan_moves(
+            dom, unit, starts, targets.cells, time_limit=left, max_expansions=2_000_000
+        )
+        if res.status is Status.OPTIMAL:
+            plan, status = res, "planned"
+            break
+        if res.status is Status.TIMEOUT:
+            status = "timeout"
+            break
+        failed.update(targets.landmarks)
+    groups = []
+    if plan is not None and targets is not None:
+        for i in targets.landmarks:
+            lm = dom.landmarks[i]
+            slots = set(lm.slots)
+            members = sorted(r for r, c in targets.cells.items() if c in slots)
+            outcomes = []
+            for m in lm.observations:
+                p = sum(
+                    pc
+                    for c, pc in zip(b.contexts, b.probs, strict=True)
+                    if pc > 0 and observe(lm.observations, c) == m
+                )
+                if p > 0:
+                    after = update(b, m)
+                    outcomes.append(
+                        {
+                            "observation": [c for c in dom.context_names if c in m],
+                            "probability": p,
+                            "belief": as_dict(after),
+                            "entropy": entropy(after),
+                        }
+                    )
+            groups.append(
+                {
+                    "landmark": lm.name,
+                    "configuration": lm.configuration.value,
+                    "team_size": lm.team_size,
+                    "slots": [{"robot": r, "cell": list(targets.cells[r])} for r in members],
+                    "sense_at": max(len(plan.paths[r]) - 1 for r in members) if members else 0,
+                    "outcomes": outcomes,
+                }
+            )
+    out.update(
+        status=status,
+        groups=groups,
+        paths=[[list(c) for c in p] for p in plan.paths] if plan is not None else [],
+        seconds=time.perf_counter() - t0,
+    )
+    return out

@@ -1,0 +1,97 @@
+"""``POST /infer``: the next round of stage-1 inference for robots in the field, or (with
+``simulate``) a whole offline inference run and its trace."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from schemas.common import XY, Model, Name, SchemaVersion
+from schemas.domain import DomainRef
+from schemas.problem import MAX_ROBOTS
+
+Stage1 = Literal["cimop", "arvi", "saia"]
+Weight = Annotated[float, Field(ge=0, le=1e9, allow_inf_nan=False)]
+
+
+class Simulate(Model):
+    """Run the whole inference offline against a simulated world whose context is known."""
+
+    true_context: Name
+    slip: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.0
+    seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 0
+
+
+class InferRequest(Model):
+    """Where the fleet stands; the answer is what to do next (or, with ``simulate``, all)."""
+
+    schema_version: SchemaVersion = 1
+    domain: DomainRef
+    algorithm: Stage1 = "cimop"
+    belief: dict[Name, Weight] | None = Field(
+        default=None,
+        description="current shared belief, context -> weight (normalised; default: the"
+        " domain's prior); contexts left out have probability 0",
+    )
+    positions: Annotated[list[XY], Field(max_length=MAX_ROBOTS)] | None = Field(
+        default=None, description="the robots' cells (default: the domain's starts)"
+    )
+    observed: Annotated[list[Name], Field(max_length=256)] = Field(
+        default_factory=list, description="landmarks already observed (not chosen again)"
+    )
+    simulate: Simulate | None = None
+    time_limit: Annotated[float, Field(gt=0, le=86400, allow_inf_nan=False)] | None = None
+
+
+class SlotAssignment(Model):
+    robot: int
+    cell: XY
+
+
+class Outcome(Model):
+    """One possible observation of a landmark and the belief it would leave."""
+
+    observation: list[str] = Field(description="the member of the observation set (contexts)")
+    probability: float = Field(description="its probability under the current belief")
+    belief: dict[str, float]
+    entropy: int
+
+
+class Group(Model):
+    landmark: str
+    configuration: str
+    team_size: int
+    slots: list[SlotAssignment]
+    sense_at: int = Field(description="time step of the joint plan at which the team is in place")
+    outcomes: list[Outcome]
+
+
+class InferObservation(Model):
+    time: int
+    landmark: str
+    observation: list[str]
+
+
+class InferResponse(Model):
+    schema_version: SchemaVersion = 1
+    mode: Literal["round", "simulate"]
+    algorithm: Stage1
+    status: Literal["planned", "collapsed", "undetermined", "timeout"]
+    belief: dict[str, float] = Field(
+        description="the belief the answer starts from (round) or ends with (simulate)"
+    )
+    entropy: int
+    inferred_context: str | None = Field(description="the context once H(b) = 0, else null")
+    order: list[str] | None = Field(description="objective names of the inferred context")
+    groups: list[Group] = Field(default_factory=list, description="round: the teams to send")
+    paths: list[list[XY]] = Field(
+        default_factory=list,
+        description="round: collision-free joint plan of all robots to the slots;"
+        " simulate: the executed trajectories",
+    )
+    entropy_trace: list[int] = Field(default_factory=list, description="simulate: H per step")
+    cumulative_entropy: int | None = None
+    observations: list[InferObservation] = Field(default_factory=list)
+    rounds: int | None = None
+    seconds: float

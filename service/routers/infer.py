@@ -1,0 +1,162 @@
+"""``POST /infer``: stage-1 inference (CIMOP or a baseline) for a built-in domain."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from schemas.common import ErrorDetail
+from schemas.infer import InferRequest, InferResponse
+from service import worker
+from service.deps import DomainsDep, PoolDep, SettingsDep
+from service.errors import invalid
+from service.pool import WorkerTimeout
+from service.routers.plan import ERRORS, run_job
+
+router = APIRouter(tags=["infer"])
+
+
+@router.post("/infer", response_model=InferResponse, responses=ERRORS)
+async def infer(
+    body: InferRequest, settings: SettingsDep, pool: PoolDep, store: DomainsDep
+) -> InferResponse:
+    """The next inference round from where the fleet stands: the teams, their landmark and
+    slots, the collision-free joint plan to the slots, and the belief each possible
+    observation would leave. Call again after each observation with the new belief,
+    positions and observed landmarks. With ``simulate`` the whole inference runs offline
+    against the given true context and the answer is its trace."""
+    ref = body.domain
+    dom = store.domains.get(ref.name)
+    if dom is None:
+        have = ", ".join(store.names()) or "none"
+        raise invalid(
+            [
+                ErrorDetail(
+                    field="body.domain.name",
+                    reason=f"unknown built-in domain {ref.name!r}; have {have}",
+                )
+            ]
+        )
+    issues: list[ErrorDetail] = []
+    contexts = list(dom.context_names)
+    if body.positions is not None:
+        positions = [tuple(p) for p in body.positions]
+        if ref.robots is not None and ref.robots != len(positions):
+            issues.append(
+                ErrorDetail(
+                    field="body.positions",
+                    reason=f"{len(positions)} positions for {ref.robots} robots",
+                )
+            )
+    else:
+        n = ref.robots if ref.robots is not None else dom.max_robots
+        if n > dom.max_robots:
+            issues.append(
+                ErrorDetail(
+                    field="body.domain.robots",
+                    reason=f"{n} robots asked; the domain defines {dom.max_robots}",
+                )
+            )
+        positions = list(dom.starts[:n])
+    if len(positions) > settings.max_robots:
+        issues.append(
+            ErrorDetail(
+                field="body.positions" if body.positions else "body.domain.robots",
+                reason=f"{len(positions)} robots; this server accepts at most"
+                f" {settings.max_robots}",
+            )
+        )
+    if not positions:
+        issues.append(ErrorDetail(field="body.positions", reason="at least one robot is required"))
+    seen: dict[tuple[int, int], int] = {}
+    for i, (x, y) in enumerate(positions):
+        field = f"body.positions.{i}"
+        if not dom.grid.in_bounds((x, y)):
+            issues.append(
+                ErrorDetail(
+                    field=field,
+                    reason=f"(x={x}, y={y}) is outside the {dom.grid.width}x{dom.grid.height} map",
+                )
+            )
+        elif not dom.grid.is_free((x, y)):
+            issues.append(ErrorDetail(field=field, reason=f"(x={x}, y={y}) is on an obstacle"))
+        elif (x, y) in seen:
+            issues.append(
+                ErrorDetail(
+                    field=field,
+                    reason=f"duplicate position: robots"
+                    f" {seen[(x, y)]} and {i} share (x={x}, y={y})",
+                )
+            )
+        else:
+            seen[(x, y)] = i
+    if body.belief is not None:
+        for c in body.belief:
+            if c not in contexts:
+                issues.append(
+                    ErrorDetail(
+                        field=f"body.belief.{c}", reason=f"unknown context {c!r}; have {contexts}"
+                    )
+                )
+        if not sum(v for c, v in body.belief.items() if c in contexts) > 0:
+            issues.append(
+                ErrorDetail(
+                    field="body.belief", reason="the belief gives every context probability 0"
+                )
+            )
+    landmarks = [lm.name for lm in dom.landmarks]
+    for i, nm in enumerate(body.observed):
+        if nm not in landmarks:
+            issues.append(
+                ErrorDetail(
+                    field=f"body.observed.{i}", reason=f"unknown landmark {nm!r}; have {landmarks}"
+                )
+            )
+    sim = body.simulate
+    if sim is not None:
+        if sim.true_context not in contexts:
+            issues.append(
+                ErrorDetail(
+                    field="body.simulate.true_context",
+                    reason=f"unknown context {sim.true_context!r}; have {contexts}",
+                )
+            )
+        if body.belief is not None or body.observed:
+            issues.append(
+                ErrorDetail(
+                    field="body.simulate",
+                    reason="a simulation starts from the domain's prior: give"
+                    " no 'belief' or 'observed' with it",
+                )
+            )
+    if issues:
+        raise invalid(issues)
+    budget = settings.budget(body.time_limit)
+    try:
+        out = await run_job(
+            pool,
+            settings,
+            worker.infer,
+            ref.name,
+            body.algorithm,
+            positions,
+            body.belief,
+            list(body.observed),
+            sim.model_dump() if sim is not None else None,
+            budget,
+            timeout=budget + settings.grace_seconds,
+        )
+    except WorkerTimeout:  # the worker was killed: the budget is spent, nothing to show
+        weights = body.belief or dict(zip(contexts, dom.prior.probs, strict=True))
+        total = sum(weights.get(c, 0.0) for c in contexts)
+        belief = {c: weights.get(c, 0.0) / total for c in contexts}
+        out = {
+            "mode": "simulate" if sim is not None else "round",
+            "algorithm": body.algorithm,
+            "status": "timeout",
+            "belief": belief,
+            "entropy": sum(1 for v in belief.values() if v > 0) - 1,
+            "inferred_context": None,
+            "order": None,
+            "seconds": budget + settings.grace_seconds,
+        }
+    return InferResponse.model_validate(out)
