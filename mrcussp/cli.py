@@ -13,13 +13,12 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from mrcussp.errors import UsageError
 from planner.errors import PlannerError
 
 COMMANDS = ("plan", "run", "serve", "agent", "demo")
 
-
-class UsageError(Exception):
-    """A user mistake the CLI reports in one line."""
+__all__ = ["UsageError", "build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from mrcussp.errors import UsageError
 from planner import CostModel, MapfProblem, Objective, PlanResult, lcbs, validate_plan
 from planner.movingai import load_cost, load_map, load_scen
 
@@ -39,8 +40,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def load_problem(map_path: str, scen_path: str, k: int, cost_paths: Sequence[str]) -> MapfProblem:
-    from mrcussp.cli import UsageError
-
     grid = load_map(map_path)
     rows = load_scen(scen_path)
     if k < 1:

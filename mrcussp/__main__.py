@@ -1,0 +1,3 @@
+from mrcussp.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,101 @@
+"""``mrcussp plan`` end to end, as a user runs it (a real subprocess)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mrcussp.cmd_plan import load_problem
+from planner import MapfProblem, validate_plan
+
+DATA = Path(__file__).resolve().parents[1] / "planner" / "data" / "movingai"
+MAP = str(DATA / "room-32-32-4.map")
+SCEN = str(DATA / "room-32-32-4-even-1.scen")
+
+
+def mrcussp(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "mrcussp.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def test_plan_json_is_one_valid_object(tmp_path):
+    r = mrcussp("plan", "-m", MAP, "-a", SCEN, "-k", "6", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert set(out) >= {"status", "paths", "costs", "total", "stats"}
+    assert out["status"] == "optimal"
+    problem = load_problem(MAP, SCEN, 6, [])
+    assert validate_plan(problem, out["paths"], out["costs"]) == []
+    assert out["total"] == [sum(c[0] for c in out["costs"])]
+
+
+def test_plan_with_cost_layers_and_order(tmp_path):
+    ones = " ".join(["1"] * 32)
+    stripes = "\n".join(
+        (" ".join(["1"] * 32) if y % 4 == 0 else " ".join(["0"] * 32)) for y in range(32)
+    )
+    (tmp_path / "time.cost").write_text("\n".join([ones] * 32))
+    (tmp_path / "stripes.cost").write_text(stripes)
+    costs = f"{tmp_path / 'time.cost'},{tmp_path / 'stripes.cost'}"
+    outs = {}
+    for order in ("0,1", "1,0"):
+        r = mrcussp(
+            "plan", "-m", MAP, "-a", SCEN, "-k", "4", "--costs", costs, "--order", order, "--json"
+        )
+        assert r.returncode == 0, r.stderr
+        outs[order] = json.loads(r.stdout)
+        problem: MapfProblem = load_problem(MAP, SCEN, 4, costs.split(","))
+        assert validate_plan(problem, outs[order]["paths"], outs[order]["costs"]) == []
+    assert outs["0,1"]["total"][0] <= outs["1,0"]["total"][0]
+    assert outs["1,0"]["total"][1] <= outs["0,1"]["total"][1]
+    assert outs["1,0"]["order"] == [1, 0]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["-m", "/no/such.map", "-a", SCEN, "-k", "2"], "map file not found"),
+        (["-m", MAP, "-a", SCEN, "-k", "999"], "larger than the scenario"),
+        (["-m", MAP, "-a", SCEN, "-k", "2", "--order", "1"], "not a permutation"),
+    ],
+)
+def test_bad_input_exits_nonzero_with_one_line(args, message):
+    r = mrcussp("plan", *args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0]
+    assert "Traceback" not in r.stderr
+
+
+def test_start_on_obstacle_and_duplicate_start(tmp_path):
+    scen = tmp_path / "bad.scen"
+    # (0, 0) is free on room-32-32-4; (4, 0) ... find an obstacle from the map itself
+    rows = [ln for ln in Path(MAP).read_text().splitlines()[4:]]
+    ox, oy = next((x, y) for y, row in enumerate(rows) for x, ch in enumerate(row) if ch == "@")
+    scen.write_text(f"version 1\n0\tm\t32\t32\t{ox}\t{oy}\t1\t1\t0\n")
+    r = mrcussp("plan", "-m", MAP, "-a", str(scen), "-k", "1")
+    assert r.returncode == 2 and "obstacle" in r.stderr
+    scen.write_text("version 1\n0\tm\t32\t32\t1\t1\t2\t1\t0\n0\tm\t32\t32\t1\t1\t3\t1\t0\n")
+    r = mrcussp("plan", "-m", MAP, "-a", str(scen), "-k", "2")
+    assert r.returncode == 2 and "share the start" in r.stderr
+
+
+def test_timeout_is_reported_not_hung():
+    r = mrcussp("plan", "-m", MAP, "-a", SCEN, "-k", "40", "--max-expansions", "50", "--json")
+    out = json.loads(r.stdout)
+    assert out["status"] == "timeout" and out["reason"] == "expansions"
+    assert r.returncode == 1
+
+
+def test_demo_runs():
+    r = mrcussp("demo", "--robots", "4")
+    assert r.returncode == 0, r.stderr
+    assert "validator: ok" in r.stdout
