@@ -308,3 +308,14 @@ def test_stuck_worker_is_reclaimed() -> None:
             await pool.close(grace=1)
 
     asyncio.run(scenario())
+
+
+def test_overrun_with_no_grace_still_answers_timeout() -> None:
+    """With no grace the event loop may kill the worker before the planner's own deadline
+    fires: either way the client gets a 200 timeout, and the pool recovers."""
+    with in_process(make_settings(grace_seconds=0.0)) as api:
+        r = api.post("/plan", json={"problem": HARD, "time_limit": 0.2})
+        assert r.status_code == 200 and r.json()["status"] == "timeout"
+        assert_schema("PlanResponse", r.json())
+        r = api.post("/plan", json={"problem": REEF})  # may wait for a replacement worker
+        assert r.status_code == 200 and r.json()["status"] == "optimal"
