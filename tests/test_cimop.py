@@ -171,3 +171,13 @@ def test_cimop_never_infers_a_wrong_context(case: tuple[Domain, str]) -> None:
 
 def test_belief_type_is_used() -> None:
     assert isinstance(load_builtin("salp").prior, Belief)
+
+
+@pytest.mark.parametrize("name", ["salp", "warehouse", "forestfire", "warehouse-hardware"])
+def test_two_robots_suffice_to_collapse(name: str) -> None:
+    """The pair landmarks alone separate the three contexts."""
+    d = load_builtin(name)
+    for ctx in d.context_names:
+        res = cimop(d, ctx, d.robots(2)[0]).inference
+        assert res.status is InferenceStatus.COLLAPSED and res.inferred_context == ctx
+        _check_arrivals(d, res.trajectories, res.observations)
