@@ -1,4 +1,7 @@
-"""Annotated dependencies shared by the routers (override ``get_settings`` in tests)."""
+"""Annotated dependencies shared by the routers (override ``get_settings`` in tests).
+
+They are ``async`` on purpose: FastAPI runs a plain ``def`` dependency in a worker thread,
+which costs a thread hop per dependency per request."""
 
 from __future__ import annotations
 
@@ -12,22 +15,22 @@ from service.pool import SolverPool
 from service.settings import Settings
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_pool(request: Request) -> SolverPool:
+async def get_pool(request: Request) -> SolverPool:
     pool: SolverPool = request.app.state.pool
     return pool
 
 
-def get_metrics(request: Request) -> Registry:
+async def get_metrics(request: Request) -> Registry:
     metrics: Registry = request.app.state.metrics
     return metrics
 
 
-def get_domains(request: Request) -> DomainStore:
+async def get_domains(request: Request) -> DomainStore:
     store: DomainStore = request.app.state.domains
     return store
 
