@@ -146,10 +146,13 @@ def service_times(url: str, body: dict[str, Any], reps: int) -> list[float]:
     return out
 
 
-def _probe(url: str, stop_at: float, interval: float, q: Any) -> None:
+def _probe(url: str, interval: float, ready: Any, stop: Any, q: Any) -> None:
+    """Probe ``/healthz`` every ``interval`` s from ``ready`` until ``stop`` is set."""
     lat = []
     with httpx.Client(base_url=url, timeout=30) as c:
-        while time.monotonic() < stop_at:
+        c.get("/healthz").raise_for_status()  # connect before the load starts
+        ready.set()
+        while not stop.is_set():
             t = time.perf_counter()
             c.get("/healthz").raise_for_status()
             lat.append(time.perf_counter() - t)
@@ -160,9 +163,13 @@ def _probe(url: str, stop_at: float, interval: float, q: Any) -> None:
 def load(url: str, body: dict[str, Any], clients: int, duration: float) -> dict[str, Any]:
     ctx = multiprocessing.get_context("spawn")
     q = ctx.Queue()
-    stop_at = time.monotonic() + duration
-    prober = ctx.Process(target=_probe, args=(url, stop_at, 0.02, q), daemon=True)
+    ready, stop = ctx.Event(), ctx.Event()
+    prober = ctx.Process(target=_probe, args=(url, 0.02, ready, stop, q), daemon=True)
     prober.start()
+    if not ready.wait(timeout=60):
+        prober.kill()
+        raise SystemExit("the /healthz prober did not start")
+    stop_at = time.monotonic() + duration
     lat: list[list[float]] = [[] for _ in range(clients)]
     codes: dict[int, int] = {}
     lock = threading.Lock()
@@ -187,6 +194,7 @@ def load(url: str, body: dict[str, Any], clients: int, duration: float) -> dict[
     for t in threads:
         t.join()
     wall = time.perf_counter() - t0
+    stop.set()
     health = q.get(timeout=60)
     prober.join(timeout=10)
     plan = [x for xs in lat for x in xs]
