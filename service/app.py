@@ -28,6 +28,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         pool = SolverPool(settings.workers, settings.queue_limit)
         app.state.pool = pool
+        app.state.metrics.watch_pool(pool)
         t0 = time.perf_counter()
         try:
             app.state.domains, _ = await asyncio.gather(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Callable, Iterable
-from typing import TypeVar
+from typing import Any, TypeVar
 
 Labels = tuple[tuple[str, str], ...]
 
@@ -44,15 +44,17 @@ class Counter:
 
 
 class Gauge:
-    """A gauge read from a callback at scrape time."""
+    """A value read from a callback at scrape time (a gauge, or a counter kept elsewhere)."""
 
-    def __init__(self, name: str, help_: str, read: Callable[[], float]) -> None:
-        self.name, self.help, self.read = name, help_, read
+    def __init__(
+        self, name: str, help_: str, read: Callable[[], float], kind: str = "gauge"
+    ) -> None:
+        self.name, self.help, self.read, self.kind = name, help_, read, kind
 
     def render(self) -> list[str]:
         return [
             f"# HELP {self.name} {self.help}",
-            f"# TYPE {self.name} gauge",
+            f"# TYPE {self.name} {self.kind}",
             f"{self.name} {_num(self.read())}",
         ]
 
@@ -104,6 +106,19 @@ class Registry:
     def add(self, m: M) -> M:
         self.items.append(m)
         return m
+
+    def watch_pool(self, pool: Any) -> None:
+        """Export the solver pool's state (read at every scrape); replaces an earlier pool."""
+        self.items = [m for m in self.items if not m.name.startswith("mrcussp_pool_")]
+        for name, help_, attr, kind in (
+            ("mrcussp_pool_workers", "configured solver processes", "size", "gauge"),
+            ("mrcussp_pool_busy", "workers running a job", "busy", "gauge"),
+            ("mrcussp_pool_idle", "workers ready for a job", "idle", "gauge"),
+            ("mrcussp_pool_waiting", "requests waiting for a worker", "waiting", "gauge"),
+            ("mrcussp_pool_restarts_total", "workers killed and replaced", "restarts", "counter"),
+            ("mrcussp_pool_rejected_total", "requests refused with 503", "rejected", "counter"),
+        ):
+            self.add(Gauge(name, help_, lambda a=attr: float(getattr(pool, a)), kind))
 
     def render(self) -> str:
         lines: list[str] = []

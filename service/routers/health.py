@@ -69,19 +69,6 @@ async def readyz(pool: PoolDep) -> ReadyResponse:
     response_class=PlainTextResponse,
     responses={200: {"content": {PROMETHEUS: {"schema": {"type": "string"}}}}},
 )
-async def metrics(metrics: MetricsDep, pool: PoolDep) -> PlainTextResponse:
+async def metrics(metrics: MetricsDep) -> PlainTextResponse:
     """Prometheus text exposition."""
-    lines = [metrics.render()]
-    for name, help_, value in (
-        ("mrcussp_pool_workers", "configured solver processes", pool.size),
-        ("mrcussp_pool_busy", "workers running a job", pool.busy),
-        ("mrcussp_pool_idle", "workers ready for a job", pool.idle),
-        ("mrcussp_pool_waiting", "requests waiting for a worker", pool.waiting),
-    ):
-        lines.append(f"# HELP {name} {help_}\n# TYPE {name} gauge\n{name} {value}\n")
-    for name, help_, value in (
-        ("mrcussp_pool_restarts_total", "workers killed and replaced", pool.restarts),
-        ("mrcussp_pool_rejected_total", "requests refused with 503", pool.rejected),
-    ):
-        lines.append(f"# HELP {name} {help_}\n# TYPE {name} counter\n{name} {value}\n")
-    return PlainTextResponse("".join(lines), media_type=PROMETHEUS)
+    return PlainTextResponse(metrics.render(), media_type=PROMETHEUS)
