@@ -87,6 +87,13 @@ class Histogram:
 M = TypeVar("M", Counter, Gauge, Histogram)
 
 
+def _reader(obj: Any, attr: str) -> Callable[[], float]:
+    def read() -> float:
+        return float(getattr(obj, attr))
+
+    return read
+
+
 class Registry:
     def __init__(self) -> None:
         self.items: list[Counter | Gauge | Histogram] = []
@@ -118,7 +125,7 @@ class Registry:
             ("mrcussp_pool_restarts_total", "workers killed and replaced", "restarts", "counter"),
             ("mrcussp_pool_rejected_total", "requests refused with 503", "rejected", "counter"),
         ):
-            self.add(Gauge(name, help_, lambda a=attr: float(getattr(pool, a)), kind))
+            self.add(Gauge(name, help_, _reader(pool, attr), kind))
 
     def render(self) -> str:
         lines: list[str] = []

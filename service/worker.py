@@ -173,17 +173,17 @@ def infer(
         if left <= 0:
             status = "timeout"
             break
-        res = plan_moves(
+        moves = plan_moves(
             dom, unit, starts, targets.cells, time_limit=left, max_expansions=2_000_000
         )
-        if res.status is Status.OPTIMAL:
-            plan, status = res, "planned"
+        if moves.status is Status.OPTIMAL:
+            plan, status = moves, "planned"
             break
-        if res.status is Status.TIMEOUT:
+        if moves.status is Status.TIMEOUT:
             status = "timeout"
             break
         failed.update(targets.landmarks)
-    groups = []
+    groups: list[dict[str, Any]] = []
     if plan is not None and targets is not None:
         for i in targets.landmarks:
             lm = dom.landmarks[i]
