@@ -39,9 +39,11 @@ def instance(domain: Domain, n: int, seed: int) -> tuple[Domain, str]:
     return sub, domain.context_names[seed % len(domain.context_names)]
 
 
-def run_one(domain: Domain, ctx: str, method: str, seed: int, lim: Limits, stage2: bool) -> dict:
+def run_one(
+    domain: Domain, ctx: str, method: str, seed: int, lim: Limits, stage2: bool, slip: float
+) -> dict:
     if stage2:
-        res = run_pipeline(domain, ctx, stage1=method, seed=seed, limits=lim)
+        res = run_pipeline(domain, ctx, stage1=method, seed=seed, slip=slip, limits=lim)
         inf = res.inference
         nav = res.navigation
         s2 = res.stage2_seconds
@@ -49,7 +51,7 @@ def run_one(domain: Domain, ctx: str, method: str, seed: int, lim: Limits, stage
         s1 = res.stage1_seconds
     else:
         pol = make_policy(method, domain, domain.max_robots)
-        inf = run_inference(domain, pol, ctx, domain.starts, seed=seed, limits=lim)
+        inf = run_inference(domain, pol, ctx, domain.starts, slip=slip, seed=seed, limits=lim)
         s1, s2, s2_status = inf.seconds, 0.0, None
     return {
         "robots": domain.max_robots,
@@ -76,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stage1-limit", type=float, default=60.0)
     ap.add_argument("--stage2-limit", type=float, default=30.0)
     ap.add_argument("--no-stage2", action="store_true", help="run stage 1 only")
+    ap.add_argument("--slip", type=float, default=0.0, help="slip probability (default 0)")
     ap.add_argument("--json", action="store_true", help="one JSON row per run")
     args = ap.parse_args(argv)
     lim = Limits(stage1_seconds=args.stage1_limit, stage2_seconds=args.stage2_limit)
@@ -92,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
                 rows = []
                 for s in range(args.seeds):
                     dom, ctx = instance(base, n, s)
-                    row = run_one(dom, ctx, method, s, lim, not args.no_stage2)
+                    row = run_one(dom, ctx, method, s, lim, not args.no_stage2, args.slip)
                     row["domain"] = name
                     rows.append(row)
                     if args.json:
