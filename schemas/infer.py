@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import ConfigDict, Field
 
 from schemas.common import XY, Model, Name, SchemaVersion
 from schemas.domain import DomainRef
@@ -25,6 +25,19 @@ class Simulate(Model):
 
 class InferRequest(Model):
     """Where the fleet stands; the answer is what to do next (or, with ``simulate``, all)."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {"domain": {"name": "salp-hardware", "robots": 3}},
+                {
+                    "domain": {"name": "salp-hardware", "robots": 3},
+                    "simulate": {"true_context": "nominal"},
+                },
+            ]
+        },
+    )
 
     schema_version: SchemaVersion = 1
     domain: DomainRef

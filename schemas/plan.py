@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import re
 from enum import Enum
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
 from schemas.common import XY, Model, Name, Number, SchemaVersion
 from schemas.domain import DomainRef
@@ -45,6 +45,21 @@ class AlgorithmInfo(Model):
     description: str
 
 
+EXAMPLE: dict[str, Any] = {
+    "problem": {
+        "grid": ["....", ".@@.", "...."],
+        "objectives": [
+            {"name": "time"},
+            {"name": "coral", "layer": [[0, 1, 1, 0], [0, 0, 0, 0], [0, 0, 0, 0]]},
+        ],
+        "contexts": [{"name": "reef", "order": ["coral", "time"]}],
+        "starts": [[0, 0], [3, 2]],
+        "goals": [[3, 0], [0, 2]],
+    },
+    "context": "reef",
+    "time_limit": 1.0,
+}
+
 OrderSpec = Annotated[
     list[Annotated[int, Field(ge=0, le=MAX_OBJECTIVES)]] | list[Name],
     Field(min_length=1, max_length=MAX_OBJECTIVES),
@@ -58,6 +73,8 @@ class PlanRequest(Model):
     The order is ``order`` (objective indices or names, highest priority first), or the
     order of the context named by ``context``, or by default the objectives as listed.
     """
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [EXAMPLE]})
 
     schema_version: SchemaVersion = 1
     problem: ProblemSpec | None = None

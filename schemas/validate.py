@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import ConfigDict, Field
 
 from schemas.common import XY, CostValue, Model, SchemaVersion
 from schemas.problem import MAX_OBJECTIVES, MAX_ROBOTS, ProblemSpec
@@ -13,6 +13,19 @@ MAX_PATH = 100_000
 
 
 class ValidateRequest(Model):
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "problem": {"grid": ["..."], "starts": [[0, 0]], "goals": [[2, 0]]},
+                    "paths": [[[0, 0], [1, 0], [2, 0]]],
+                    "costs": [[2]],
+                }
+            ]
+        },
+    )
+
     schema_version: SchemaVersion = 1
     problem: ProblemSpec
     paths: Annotated[

@@ -69,3 +69,6 @@ def test_fuzz_server_survived(fuzz_server: Server) -> None:
     served = [ln for ln in text.splitlines() if ln.startswith("mrcussp_http_requests_total{")]
     assert served, text
     assert not [ln for ln in served if 'status="5' in ln], served
+    # the schemas' examples let the fuzz reach the solvers, not only the validators
+    for route in ("/plan", "/validate", "/infer"):
+        assert any(f'route="{route}",status="200"' in ln for ln in served), (route, served)
