@@ -7,11 +7,13 @@ import json
 import signal
 import subprocess
 import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import httpx
-from helpers_service import REEF, ROOT, Server, assert_schema, uvicorn_server
+from helpers_service import HARD, REEF, ROOT, Server, assert_schema, uvicorn_server
 
 MAP = ["......", ".@@.@.", "......", ".@....", "......"]
 LAYERS = {
@@ -137,9 +139,22 @@ def test_plan_equals_cli(server: Server, tmp_path: Path) -> None:
 
 
 def test_graceful_shutdown(tmp_path: Path) -> None:
-    with uvicorn_server(tmp_path) as s:
-        assert httpx.post(f"{s.url}/plan", json={"problem": REEF}, timeout=60).status_code == 200
-        s.proc.send_signal(signal.SIGTERM)
+    """SIGTERM while a solve runs: the solve still answers, then the service stops cleanly."""
+    with uvicorn_server(tmp_path, {"MRCUSSP_SHUTDOWN_GRACE": "5"}) as s:
+        with ThreadPoolExecutor(1) as ex:
+            running = ex.submit(
+                httpx.post,
+                f"{s.url}/plan",
+                json={"problem": HARD, "time_limit": 0.8},
+                timeout=60,
+            )
+            deadline = time.monotonic() + 30
+            while httpx.get(f"{s.url}/healthz", timeout=10).json()["pool"]["busy"] < 1:
+                assert time.monotonic() < deadline, "the solve never started"
+                time.sleep(0.02)
+            s.proc.send_signal(signal.SIGTERM)
+            r = running.result(timeout=60)
+        assert r.status_code == 200 and r.json()["status"] == "timeout"
         # uvicorn re-raises the signal after its graceful shutdown: exit by SIGTERM is normal
         assert s.proc.wait(timeout=30) in (0, -signal.SIGTERM)
         msgs = [e.get("msg") for e in s.logs()]
