@@ -14,7 +14,7 @@ from planner.problem import MapfProblem
 from planner.saia import SaiaPolicy
 from planner.validate import validate_plan
 
-LIM = Limits(stage1_seconds=30, max_rounds=40, max_steps=600)
+LIM = Limits(stage1_seconds=20, max_rounds=40, max_steps=600)
 
 
 def _state(domain, n: int) -> InferenceState:
