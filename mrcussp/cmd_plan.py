@@ -54,7 +54,8 @@ def load_problem(map_path: str, scen_path: str, k: int, cost_paths: Sequence[str
         costs = CostModel(grid, objs)
     else:
         costs = CostModel.unit(grid)
-    return MapfProblem(grid, costs, [r.start for r in rows[:k]], [r.goal for r in rows[:k]])
+    starts = tuple(r.start for r in rows[:k])
+    return MapfProblem(grid, costs, starts, tuple(r.goal for r in rows[:k]))
 
 
 def result_json(res: PlanResult) -> dict:

@@ -68,8 +68,11 @@ ConsList = tuple[Constraint, "ConsList"] | None
 class LcbsConfig:
     """Tuning knobs; the defaults are what ``bench/`` measured best."""
 
-    #: merge two (meta-)agents after this many splits between them on one branch
-    merge_threshold: int = 3
+    #: merge two (meta-)agents after this many splits between them on one branch;
+    #: ``None``: 3 when the leading objective can cost zero (plateaus need merging to end),
+    #: else 8 (plain CBS already terminates on feasible instances; merging still makes
+    #: infeasibility provable)
+    merge_threshold: int | None = None
     #: CBSH-style lower bound from a matching of cardinal conflicts
     heuristic: bool = True
     bypass: bool = True
@@ -223,6 +226,13 @@ class _Solver:
             env = LowLevelEnv(problem.grid, self.order, problem.costs, config.horizon)
         self.env = env
         self.init_cons = init_cons
+        threshold = config.merge_threshold
+        if threshold is None:
+            lead = self.order.ranks[0]
+            cm = problem.costs
+            positive = min(cm.move[lead]) > 0 and min(cm.wait[lead]) > 0
+            threshold = 8 if positive else 3
+        self.merge_threshold: int = threshold
         self.pair_cache: dict[tuple[int, int], int | None] = {}
         self.size = problem.grid.size
         self.starts = problem.start_cells
@@ -507,7 +517,8 @@ class _Solver:
                 self.order.ranks,
                 remaining,
                 self.config.pairwise_expansions,
-                replace(self.config, pairwise=False),
+                # no merging inside: the expansion budget already bounds the sub-search
+                replace(self.config, pairwise=False, merge_threshold=1 << 30),
                 env=self.env,
                 init_cons=(_relabel(node.cons[a], 0), _relabel(node.cons[b], 1)),
             )
@@ -533,7 +544,7 @@ class _Solver:
         c = best.conflict
         ga, gb = node.groups[c.a], node.groups[c.b]
         pk = (min(ga, gb), max(ga, gb))
-        if node.pairs.get(pk, 0) + 1 >= cfg.merge_threshold:
+        if node.pairs.get(pk, 0) + 1 >= self.merge_threshold:
             merged = self._merge(node, ga, gb)
             return [] if merged is None else [merged]
         if best.cardinality == 2:
