@@ -14,8 +14,9 @@ from service import errors
 from service.domains import DomainStore
 from service.metrics import Registry
 from service.middleware import RequestContext
+from service.mission_settings import close_missions, open_missions
 from service.pool import SolverPool
-from service.routers import domains, health, infer, plan, validate
+from service.routers import domains, health, infer, missions, plan, validate
 from service.settings import Settings
 
 log = logging.getLogger("service.app")
@@ -38,9 +39,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 "service ready",
                 extra={"workers": settings.workers, "warmup_s": round(time.perf_counter() - t0, 3)},
             )
+            await open_missions(app, settings, pool)
             yield
         finally:
             log.info("shutting down", extra={"busy": pool.busy})
+            await close_missions(app)
             await pool.close(settings.shutdown_grace)
             log.info("stopped")
 
@@ -56,7 +59,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.started = time.monotonic()
     errors.install(app)
     app.state.domains = DomainStore()
-    for r in (plan.router, validate.router, infer.router, domains.router, health.router):
+    for r in (
+        plan.router,
+        validate.router,
+        infer.router,
+        domains.router,
+        health.router,
+        missions.router,
+    ):
         app.include_router(r)
     app.add_middleware(
         RequestContext, metrics=app.state.metrics, max_body_bytes=settings.max_body_bytes

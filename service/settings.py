@@ -40,6 +40,14 @@ class Settings(BaseSettings):
     log_level: str = "info"
     #: seconds the shutdown waits for running solves before killing the workers
     shutdown_grace: float = Field(default=5.0, ge=0)
+    #: live missions (docs/missions.md): the zenoh hub the agents connect to ("" disables)
+    zenoh_listen: str = "tcp/127.0.0.1:7447"
+    #: SQLite file of the live missions (created on the first mission)
+    missions_db: str = "mrcussp-missions.sqlite3"
+    #: planning budget of one mission round, and how long a mission waits for its robots
+    mission_time_limit: float = Field(default=30.0, gt=0)
+    mission_start_timeout: float = Field(default=30.0, gt=0)
+    mission_sense_timeout: float = Field(default=5.0, gt=0)
 
     @property
     def limits(self) -> Limits:

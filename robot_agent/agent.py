@@ -1,0 +1,347 @@
+"""One simulated GTernal robot: a zenoh client of the service (the hub).
+
+The agent holds a continuous pose ``(x, y, heading)`` (cell centres are integer
+coordinates, heading in radians, 0 = +x), follows the grid plan the service assigns by
+driving cell to cell at ``speed`` cells per second, with the domain's seeded slip
+(:class:`robot_agent.world.World`), and publishes its pose at ``rate`` Hz. It announces a
+liveliness token, reports its plan progress (:class:`schemas.missions.AgentStatus`) on
+every change and at 2 Hz, and when the service asks its team to sense at a landmark it
+answers with the world's joint observation, but only if it stands on one of its slots.
+
+A robot that slips off its plan stops where it is, reports ``deviated`` and waits for a new
+plan. Plans are applied in ``plan_id`` order; a new plan that arrives while the robot is
+between two cells starts when it reaches the next cell.
+
+Threads: zenoh runs the subscriber callbacks on its own threads; they only parse and put
+the message on a queue. Everything else (motion, publishing, printing) runs in the one
+thread of :meth:`Agent.run`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import queue
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from planner.domain import Domain
+from planner.grid import XY
+from robot_agent.world import World
+from schemas.messages import BeliefUpdate, Observation, PlanAssignment, Pose
+from schemas.messages import key as msg_key
+from schemas.missions import (
+    TERMINAL,
+    AgentStatus,
+    MissionStatusMessage,
+    SenseRequest,
+    mission_key,
+    robot_key,
+)
+
+STATUS_PERIOD = 0.5
+TICK = 0.01
+
+
+def client_config(connect: str, lease_ms: int = 2000) -> zenoh.Config:
+    """A zenoh client of the hub at ``connect``: no scouting, a short lease (hangs show)."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("client"))
+    conf.insert_json5("connect/endpoints", json.dumps([connect]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
+    return conf
+
+
+def open_with_retry(conf_factory: Any, timeout: float, stop: threading.Event) -> zenoh.Session:
+    """``zenoh.open`` in client mode fails at once without a router: retry until ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return zenoh.open(conf_factory())
+        except Exception:
+            if time.monotonic() >= deadline or stop.is_set():
+                raise
+            time.sleep(0.2)
+
+
+@dataclass
+class _Plan:
+    msg: PlanAssignment
+    received: float
+    k: int = 0  #: index in the path of the cell the robot is at (or left)
+    seg_start: float = 0.0  #: wall time the current move began
+    target: XY | None = None  #: realised end cell of the current move
+
+
+@dataclass
+class Agent:
+    robot: str
+    mission: str
+    connect: str
+    domain: Domain
+    world: World
+    start: XY
+    speed: float = 4.0  #: cells per second
+    rate: float = 10.0  #: pose messages per second
+    lease_ms: int = 2000
+    connect_timeout: float = 30.0
+    exit_on_end: bool = True
+    latency_log: Path | None = None
+    verbose: bool = False
+    stop: threading.Event = field(default_factory=threading.Event)
+
+    def __post_init__(self) -> None:
+        self.cell: XY = (int(self.start[0]), int(self.start[1]))
+        self.x, self.y = float(self.cell[0]), float(self.cell[1])
+        self.heading = 0.0
+        self.step = 0
+        self.plan_id = -1
+        self.state = "idle"
+        self.trail: list[XY] = []
+        self.plan: _Plan | None = None
+        self.pending: PlanAssignment | None = None
+        self.inbox: queue.Queue[tuple[str, Any, float]] = queue.Queue()
+        self.rng = self.world.rng(self.robot)
+        self.seq = 0
+        self.lat: list[dict[str, Any]] = []
+        self.ended: str | None = None
+
+    # -- zenoh callbacks (zenoh threads): parse and queue, nothing else ---------------------
+    def _cb(self, kind: str, model: Any) -> Any:
+        def on(sample: zenoh.Sample) -> None:
+            now = time.time()
+            try:
+                msg = model.model_validate_json(sample.payload.to_bytes())
+            except Exception:
+                return
+            self.inbox.put((kind, msg, now))
+
+        return on
+
+    # -- main loop ---------------------------------------------------------------------------
+    def run(self) -> int:
+        m, r = self.mission, self.robot
+        session = open_with_retry(
+            lambda: client_config(self.connect, self.lease_ms), self.connect_timeout, self.stop
+        )
+        try:
+            self.session = session
+            token = session.liveliness().declare_token(robot_key(m, r, "alive"))
+            topics = (
+                (msg_key(m, r, "plan"), "plan", PlanAssignment),
+                (mission_key(m, "sense"), "sense", SenseRequest),
+                (mission_key(m, "belief"), "belief", BeliefUpdate),
+                (mission_key(m, "status"), "status", MissionStatusMessage),
+            )
+            subs = [session.declare_subscriber(k, self._cb(kind, mdl)) for k, kind, mdl in topics]
+            self.pub_pose = session.declare_publisher(msg_key(m, r, "pose"))
+            self.pub_status = session.declare_publisher(robot_key(m, r, "status"))
+            self.pub_obs = session.declare_publisher(msg_key(m, r, "observation"))
+            self._loop()
+            for s in subs:
+                s.undeclare()
+            token.undeclare()
+        finally:
+            session.close()
+            self._write_latency()
+        return 0
+
+    def _loop(self) -> None:
+        next_pose = 0.0
+        next_status = 0.0
+        while not self.stop.is_set():
+            try:
+                kind, msg, at = self.inbox.get(timeout=TICK)
+                self._handle(kind, msg, at)
+                while True:
+                    kind, msg, at = self.inbox.get_nowait()
+                    self._handle(kind, msg, at)
+            except queue.Empty:
+                pass
+            if self.ended is not None and self.exit_on_end:
+                self._publish_status()
+                return
+            now = time.time()
+            self._advance(now)
+            if now >= next_pose:
+                self._publish_pose(now)
+                next_pose = now + 1.0 / self.rate
+            if now >= next_status:
+                self._publish_status()
+                next_status = now + STATUS_PERIOD
+
+    def _handle(self, kind: str, msg: Any, at: float) -> None:
+        if kind == "plan":
+            if msg.robot != self.robot or msg.plan_id <= self.plan_id:
+                return
+            if self.pending is not None and msg.plan_id <= self.pending.plan_id:
+                return
+            self.lat.append({"kind": "plan", "plan_id": msg.plan_id, "sent": msg.stamp, "recv": at})
+            self.pending = msg
+            self._pending_at = at
+            if self.plan is None or self.plan.target is None:
+                self._start_pending(at)
+        elif kind == "sense":
+            if self.robot not in msg.robots:
+                return
+            lm = self.domain.landmarks[self.domain.landmark_index(msg.landmark)]
+            if self.cell not in lm.slots or self.state == "moving":
+                self._log(f"asked to sense at {msg.landmark} but not on a slot ({self.cell})")
+                return
+            obs = Observation(
+                mission=self.mission,
+                stamp=time.time(),
+                seq=self._next_seq(),
+                landmark=msg.landmark,
+                robots=list(msg.robots),
+                observation=self.world.observe(msg.landmark),
+                step=msg.step,
+            )
+            self.pub_obs.put(obs.model_dump_json())
+        elif kind == "belief":
+            cause = msg.cause
+            self.lat.append(
+                {
+                    "kind": "belief",
+                    "step": msg.step,
+                    "sent": msg.stamp,
+                    "obs": None if cause is None else cause.stamp,
+                    "recv": at,
+                }
+            )
+        elif kind == "status":
+            if msg.status in TERMINAL:
+                self.ended = msg.status
+
+    def _start_pending(self, now: float) -> None:
+        msg = self.pending
+        assert msg is not None
+        self.pending = None
+        self.plan_id = msg.plan_id
+        self.trail = []
+        self.step = msg.start_step
+        p = _Plan(msg, self._pending_at, seg_start=now)
+        self.plan = p
+        if tuple(msg.path[0]) != self.cell:
+            self._log(f"plan {msg.plan_id} starts at {msg.path[0]}, robot is at {self.cell}")
+            self.state = "deviated"
+            self.plan = None
+        elif len(msg.path) == 1:
+            self.state = "done"
+            self.plan = None
+        else:
+            self.state = "moving"
+            self._begin_move(p, now)
+        self._publish_status(received=p.received)
+
+    def _begin_move(self, p: _Plan, now: float) -> None:
+        u = tuple(p.msg.path[p.k])
+        v = tuple(p.msg.path[p.k + 1])
+        p.target = self.world.move(u, v, self.rng)  # type: ignore[arg-type]
+        p.seg_start = now
+        if p.target != u:
+            self.heading = math.atan2(p.target[1] - u[1], p.target[0] - u[0])
+
+    def _advance(self, now: float) -> None:
+        p = self.plan
+        if p is None or p.target is None:
+            return
+        dt = 1.0 / self.speed
+        while p.target is not None and now - p.seg_start >= dt:
+            self.cell = p.target
+            self.x, self.y = float(self.cell[0]), float(self.cell[1])
+            self.step += 1
+            self.trail.append(self.cell)
+            p.k += 1
+            planned = tuple(p.msg.path[p.k])
+            seg_end = p.seg_start + dt
+            p.target = None
+            if self.cell != planned:
+                self.state = "deviated"
+                self.plan = None
+                self._log(f"slipped to {self.cell} instead of {planned}")
+                self._publish_status()
+                break
+            if self.pending is not None:
+                self._start_pending(now)
+                return
+            if p.k == len(p.msg.path) - 1:
+                self.state = "done"
+                self.plan = None
+                self._publish_status()
+                break
+            self._begin_move(p, seg_end)
+        if self.plan is not None and self.plan.target is not None:
+            f = min(1.0, (now - self.plan.seg_start) * self.speed)
+            u = self.cell
+            v = self.plan.target
+            self.x = u[0] + (v[0] - u[0]) * f
+            self.y = u[1] + (v[1] - u[1]) * f
+        elif self.pending is not None:
+            self._start_pending(now)
+
+    # -- publishing --------------------------------------------------------------------------
+    def _next_seq(self) -> int:
+        self.seq += 1
+        return self.seq
+
+    def _publish_pose(self, now: float) -> None:
+        pose = Pose(
+            mission=self.mission,
+            stamp=now,
+            seq=self._next_seq(),
+            robot=self.robot,
+            x=self.x,
+            y=self.y,
+            heading=self.heading,
+            cell=self.cell,
+            step=self.step,
+        )
+        self.pub_pose.put(pose.model_dump_json())
+
+    def _publish_status(self, received: float | None = None) -> None:
+        st = AgentStatus(
+            mission=self.mission,
+            stamp=time.time(),
+            seq=self._next_seq(),
+            robot=self.robot,
+            plan_id=self.plan_id,
+            state=self.state,  # type: ignore[arg-type]
+            cell=self.cell,
+            step=self.step,
+            speed=self.speed,
+            trail=list(self.trail),
+            received=received,
+        )
+        self.pub_status.put(st.model_dump_json())
+
+    def _log(self, text: str) -> None:
+        if self.verbose:
+            sys.stderr.write(f"agent {self.robot}: {text}\n")
+            sys.stderr.flush()
+
+    def _write_latency(self) -> None:
+        if self.latency_log is None:
+            return
+        with open(self.latency_log, "w") as f:
+            json.dump({"robot": self.robot, "events": self.lat}, f)
+
+
+def run_agent(agent: Agent) -> int:
+    """Run until SIGTERM/SIGINT or the mission's end; the session is always closed."""
+
+    def on_signal(signum: int, frame: Any) -> None:
+        del signum, frame
+        agent.stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    return agent.run()

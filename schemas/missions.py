@@ -1,0 +1,128 @@
+"""Live missions: the HTTP models of ``/missions`` and the extra zenoh messages they use.
+
+Besides the topics of :mod:`schemas.messages`, a live mission uses (all JSON payloads)::
+
+    mrcussp/v1/<mission>/robots/<robot>/alive    liveliness token      agent
+    mrcussp/v1/<mission>/robots/<robot>/status   AgentStatus           agent -> service
+    mrcussp/v1/<mission>/sense                   SenseRequest          service -> agents
+    mrcussp/v1/<mission>/status                  MissionStatusMessage  service -> agents
+
+:func:`mission_key` builds them (and the topics of :func:`schemas.messages.key`).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import Field
+
+from schemas.common import XY, Model, Name, SchemaVersion
+from schemas.messages import KEY_PREFIX, Stamp, _Message
+
+RobotTopic = Literal["pose", "observation", "heartbeat", "plan", "status", "alive"]
+MissionTopic = Literal["belief", "sense", "status"]
+
+MissionState = Literal["pending", "running", "completed", "undetermined", "failed", "cancelled"]
+TERMINAL: frozenset[str] = frozenset({"completed", "undetermined", "failed", "cancelled"})
+
+
+def robot_key(mission: str, robot: str, topic: RobotTopic) -> str:
+    return f"{KEY_PREFIX}/{mission}/robots/{robot}/{topic}"
+
+
+def mission_key(mission: str, topic: MissionTopic) -> str:
+    return f"{KEY_PREFIX}/{mission}/{topic}"
+
+
+def member_name(member: Any) -> str:
+    """The name of an observation-set member: its contexts, sorted, joined by ``:``."""
+    return ":".join(sorted(str(c) for c in member))
+
+
+class AgentStatus(_Message):
+    """What an agent is doing with its current plan; sent on every change and at 2 Hz."""
+
+    robot: Name
+    plan_id: Annotated[int, Field(ge=-1)] = -1
+    state: Literal["idle", "moving", "done", "deviated"]
+    cell: XY
+    step: Annotated[int, Field(ge=0)]
+    speed: Annotated[float, Field(gt=0, allow_inf_nan=False, description="cells per second")]
+    trail: list[XY] = Field(
+        default_factory=list, description="cells reached during plan ``plan_id``, in order"
+    )
+    received: Stamp | None = Field(default=None, description="when plan ``plan_id`` arrived")
+
+
+class SenseRequest(_Message):
+    """The service asks a team standing on a landmark's slots to observe together."""
+
+    landmark: Name
+    robots: Annotated[list[Name], Field(min_length=1)]
+    step: Annotated[int, Field(ge=0)]
+
+
+class MissionStatusMessage(_Message):
+    status: MissionState
+    detail: str | None = None
+
+
+class MissionRequest(Model):
+    """``POST /missions``: a live mission of agents already (or soon) connected to the hub."""
+
+    schema_version: SchemaVersion = 1
+    id: Name | None = Field(default=None, description="mission id (default: a fresh one)")
+    domain: Name = Field(description="a built-in domain, e.g. 'salp-hardware'")
+    robots: Annotated[int, Field(ge=1, le=64)] | list[Name] = Field(
+        default=5,
+        description="robot ids (robot i takes the domain's start and goal i), or a count"
+        " (ids r0..r<n-1>)",
+    )
+    algorithm: Literal["cimop", "arvi", "saia"] = "cimop"
+    true_context: Name | None = Field(
+        default=None,
+        description="the context the agents' world simulators use, for the report only: the"
+        " service never reads it while planning; it learns the context from observations",
+    )
+
+
+class RobotInfo(Model):
+    id: Name
+    index: int
+    alive: bool
+    cell: XY | None
+    goal: XY
+    state: str | None
+    plan_id: int
+
+
+class MissionInfo(Model):
+    """``GET /missions/{id}``."""
+
+    schema_version: SchemaVersion = 1
+    id: Name
+    domain: Name
+    algorithm: str
+    status: MissionState
+    detail: str | None
+    phase: Literal["waiting", "inference", "execution", "done"]
+    step: int
+    plan_id: int
+    belief: dict[str, float]
+    entropy: int
+    collapsed: bool
+    inferred_context: str | None
+    order: list[str] | None
+    collapse_step: int | None
+    observed: list[str]
+    robots: list[RobotInfo]
+    lost: list[str]
+    replans: int
+    costs: dict[str, list[float]] = Field(
+        default_factory=dict, description="per robot, executed stage-2 cost vector"
+    )
+    objectives: list[str]
+    true_context: str | None
+    events: int
+    created: Stamp
+    updated: Stamp

@@ -1,0 +1,107 @@
+"""SQLite persistence of live missions (stdlib ``sqlite3``), so a restart resumes them.
+
+Two tables: ``missions`` (one JSON state document per mission, rewritten at every decision
+point) and ``events`` (the event history, append-only). Every call runs on one dedicated
+thread, in submission order, so the event loop never waits on the disk and the order of
+writes is the order of the calls. The file is created on the first write.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sqlite3
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS missions (
+    id TEXT PRIMARY KEY,
+    status TEXT NOT NULL,
+    state TEXT NOT NULL,
+    updated REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS events (
+    mission TEXT NOT NULL,
+    seq INTEGER NOT NULL,
+    type TEXT NOT NULL,
+    data TEXT NOT NULL,
+    PRIMARY KEY (mission, seq)
+);
+"""
+
+
+class MissionStore:
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._conn: sqlite3.Connection | None = None
+        self._exec = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mission-store")
+
+    # -- on the store thread ----------------------------------------------------------------
+    def _db(self) -> sqlite3.Connection:
+        if self._conn is None:
+            if self.path.parent and not self.path.parent.exists():
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._conn = sqlite3.connect(self.path, check_same_thread=False)
+            self._conn.execute("PRAGMA journal_mode=WAL")
+            self._conn.execute("PRAGMA synchronous=NORMAL")
+            self._conn.executescript(SCHEMA)
+        return self._conn
+
+    def _save(self, mission: str, status: str, state: dict[str, Any]) -> None:
+        db = self._db()
+        with db:
+            db.execute(
+                "INSERT INTO missions (id, status, state, updated) VALUES (?, ?, ?, ?)"
+                " ON CONFLICT(id) DO UPDATE SET status=excluded.status, state=excluded.state,"
+                " updated=excluded.updated",
+                (mission, status, json.dumps(state), time.time()),
+            )
+
+    def _event(self, mission: str, seq: int, kind: str, data: dict[str, Any]) -> None:
+        db = self._db()
+        with db:
+            db.execute(
+                "INSERT OR REPLACE INTO events (mission, seq, type, data) VALUES (?, ?, ?, ?)",
+                (mission, seq, kind, json.dumps(data)),
+            )
+
+    def _load(self) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
+        if not self.path.exists():
+            return []
+        db = self._db()
+        out = []
+        for mid, state in db.execute("SELECT id, state FROM missions ORDER BY updated"):
+            events = [
+                {"seq": seq, "type": kind, "data": json.loads(data)}
+                for seq, kind, data in db.execute(
+                    "SELECT seq, type, data FROM events WHERE mission = ? ORDER BY seq", (mid,)
+                )
+            ]
+            out.append((json.loads(state), events))
+        return out
+
+    def _close(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+    # -- from the event loop ----------------------------------------------------------------
+    async def _run(self, fn: Any, *args: Any) -> Any:
+        return await asyncio.get_running_loop().run_in_executor(self._exec, fn, *args)
+
+    async def save(self, mission: str, status: str, state: dict[str, Any]) -> None:
+        await self._run(self._save, mission, status, state)
+
+    def event_nowait(self, mission: str, seq: int, kind: str, data: dict[str, Any]) -> None:
+        """Queue an event write (ordered after every earlier call); does not wait."""
+        self._exec.submit(self._event, mission, seq, kind, data)
+
+    async def load(self) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
+        return await self._run(self._load)  # type: ignore[no-any-return]
+
+    async def close(self) -> None:
+        await self._run(self._close)
+        self._exec.shutdown(wait=True)

@@ -1,0 +1,899 @@
+"""Live missions: CIMOP online over zenoh, then LCBS to the goals; persisted in SQLite.
+
+A :class:`Mission` is driven by one asyncio task (:meth:`Mission.run`), a loop of rounds:
+
+1. **Plan** (in the solver pool, never in the event loop). Stage 1: the policy's teams and
+   one collision-free joint plan of the live robots to their slots
+   (:func:`service.missions_worker.inference_round`). Stage 2, once the belief collapsed:
+   LCBS from where the robots stand to their goals under the inferred context's order.
+2. **Dispatch**: the state (with the plan) is written to SQLite, then each robot gets its
+   :class:`schemas.messages.PlanAssignment` (re-sent every second to a robot that has not
+   acknowledged it through its :class:`schemas.missions.AgentStatus`).
+3. **Wait** until every live robot of the plan reports ``done`` or ``deviated`` (slip);
+   a robot whose liveliness token disappears (killed, or hung past its lease) or that
+   makes no progress in time is *lost*: the wait goes on without it and the next round
+   plans for the others. A lost robot whose token comes back is re-admitted.
+4. **Sense** (stage 1): each team whose landmark's slots are all held by live robots gets a
+   :class:`schemas.missions.SenseRequest`; the members answer with the world's joint
+   observation; when all agree the belief is updated (Eq. 1), persisted, then published as
+   a :class:`schemas.messages.BeliefUpdate`.
+
+The mission ends ``completed`` (belief collapsed, every live robot at its goal),
+``undetermined`` (goals reached under the most likely context: no informative landmark
+could be staffed or reached), ``failed`` (with a detail naming what is missing, e.g. the
+landmarks that need more robots than are left) or ``cancelled`` (``DELETE``).
+
+The true context never reaches this module: only observations do. Restart: every
+decision point rewrites the mission's state document; on start-up, unfinished missions
+resume from it (a plan in flight is awaited again, then sensed).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+import uuid
+from collections.abc import AsyncIterator, Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from planner.belief import Belief, entropy, entropy_reduction, update
+from planner.domain import Domain
+from schemas.messages import BeliefUpdate, Observation, PlanAssignment
+from schemas.messages import key as msg_key
+from schemas.missions import (
+    TERMINAL,
+    MissionInfo,
+    MissionRequest,
+    MissionStatusMessage,
+    RobotInfo,
+    SenseRequest,
+    member_name,
+    mission_key,
+)
+from service import missions_worker as mw
+from service.mission_store import MissionStore
+from service.pool import Overloaded, PoolClosed, SolverPool, WorkerCrashed, WorkerTimeout
+from service.zenoh_hub import Hub
+
+log = logging.getLogger("service.missions")
+
+EPS = 1e-9
+MAX_ROUNDS = 100
+MAX_REPLANS = 200
+POSE_EVENT_PERIOD = 0.5  #: seconds between two pose events of one robot on the stream
+
+
+class MissionError(Exception):
+    pass
+
+
+@dataclass
+class RobotState:
+    id: str
+    index: int
+    alive: bool = False
+    cell: tuple[int, int] | None = None
+    state: str | None = None
+    plan_id: int = -1
+    step: int = 0
+    speed: float = 1.0
+    trail: list[tuple[int, int]] = field(default_factory=list)
+    last_pose_event: float = 0.0
+
+
+@dataclass
+class MissionConfig:
+    time_limit: float = 30.0
+    grace: float = 2.0
+    start_timeout: float = 30.0
+    sense_timeout: float = 5.0
+    plan_slack: float = 5.0
+
+
+class Mission:
+    def __init__(
+        self,
+        mid: str,
+        domain: Domain,
+        domain_name: str,
+        robot_ids: list[str],
+        algorithm: str,
+        true_context: str | None,
+        ctx: MissionManager,
+    ) -> None:
+        self.id = mid
+        self.dom = domain
+        self.domain_name = domain_name
+        self.algorithm = algorithm
+        self.true_context = true_context
+        self.ctx = ctx
+        self.robots = {r: RobotState(r, i) for i, r in enumerate(robot_ids)}
+        self.order = list(robot_ids)
+        self.status = "pending"
+        self.detail: str | None = None
+        self.phase = "waiting"
+        self.belief: tuple[float, ...] = domain.prior.probs
+        self.observed: list[str] = []
+        self.failed: list[str] = []
+        self.step = 0
+        self.plan_id = 0
+        self.rounds = 0
+        self.replans = 0
+        self.lost: list[str] = []
+        self.trajectories: dict[str, list[list[int]]] = {
+            r: [list(domain.starts[i])] for i, r in enumerate(robot_ids)
+        }
+        self.stage2_start: dict[str, int] = {}
+        self.collapse_step: int | None = None
+        self.inferred: str | None = None
+        self.undetermined = False
+        self.costs: dict[str, list[float]] = {}
+        self.current: dict[str, Any] | None = None
+        self.created = time.time()
+        self.updated = self.created
+        self.events: list[dict[str, Any]] = []
+        self.subscribers: set[asyncio.Queue[dict[str, Any] | None]] = set()
+        self.answers: dict[str, dict[str, Observation]] = {}
+        self.task: asyncio.Task[None] | None = None
+        self._wake = asyncio.Event()
+        self._seq = 0
+
+    # -- persistence --------------------------------------------------------------------------
+    def state_doc(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "domain": self.domain_name,
+            "algorithm": self.algorithm,
+            "true_context": self.true_context,
+            "robots": self.order,
+            "status": self.status,
+            "detail": self.detail,
+            "phase": self.phase,
+            "belief": list(self.belief),
+            "observed": self.observed,
+            "failed": self.failed,
+            "step": self.step,
+            "plan_id": self.plan_id,
+            "rounds": self.rounds,
+            "replans": self.replans,
+            "lost": self.lost,
+            "trajectories": self.trajectories,
+            "stage2_start": self.stage2_start,
+            "collapse_step": self.collapse_step,
+            "inferred": self.inferred,
+            "undetermined": self.undetermined,
+            "costs": self.costs,
+            "current": self.current,
+            "created": self.created,
+            "seq": self._seq,
+        }
+
+    def restore(self, doc: dict[str, Any], events: list[dict[str, Any]]) -> None:
+        for k in (
+            "status",
+            "detail",
+            "phase",
+            "observed",
+            "failed",
+            "step",
+            "plan_id",
+            "rounds",
+            "replans",
+            "lost",
+            "trajectories",
+            "stage2_start",
+            "collapse_step",
+            "undetermined",
+            "costs",
+            "current",
+            "created",
+        ):
+            setattr(self, k, doc[k])
+        self.inferred = doc["inferred"]
+        self.belief = tuple(doc["belief"])
+        self.events = events
+        self._seq = max([doc.get("seq", 0)] + [e["seq"] for e in events])
+
+    async def persist(self) -> None:
+        self.updated = time.time()
+        await self.ctx.store.save(self.id, self.status, self.state_doc())
+
+    # -- events -------------------------------------------------------------------------------
+    def emit(self, kind: str, data: dict[str, Any], persist: bool = True) -> None:
+        ev: dict[str, Any] = {"type": kind, "data": data}
+        if persist:
+            self._seq += 1
+            ev["seq"] = self._seq
+            self.events.append(ev)
+            self.ctx.store.event_nowait(self.id, self._seq, kind, data)
+        for q in list(self.subscribers):
+            q.put_nowait(ev)
+
+    async def stream(self, after: int = 0) -> AsyncIterator[dict[str, Any]]:
+        """The persisted events after ``after``, then live ones, until the mission ends."""
+        q: asyncio.Queue[dict[str, Any] | None] = asyncio.Queue()
+        self.subscribers.add(q)
+        try:
+            last = after
+            for ev in list(self.events):
+                if ev["seq"] > last:
+                    last = ev["seq"]
+                    yield ev
+            if self.status in TERMINAL:
+                return
+            while True:
+                try:
+                    ev = await asyncio.wait_for(q.get(), 10.0)
+                except TimeoutError:
+                    yield {"type": "keepalive", "data": {}}
+                    continue
+                if ev is None:
+                    return
+                if "seq" in ev:
+                    if ev["seq"] <= last:
+                        continue
+                    last = ev["seq"]
+                yield ev
+                if ev["type"] == "status" and ev["data"]["status"] in TERMINAL:
+                    return
+        finally:
+            self.subscribers.discard(q)
+
+    # -- inputs (event loop, from the hub) ---------------------------------------------------
+    def on_message(self, kind: str, robot: str, msg: Any, at: float) -> None:
+        r = self.robots.get(robot)
+        if r is None:
+            return
+        if kind == "alive":
+            self._on_alive(r, bool(msg))
+        elif kind == "status":
+            r.state, r.plan_id, r.cell, r.speed = msg.state, msg.plan_id, tuple(msg.cell), msg.speed
+            r.step = msg.step
+            r.trail = [tuple(c) for c in msg.trail]
+            if not r.alive:  # status before the liveliness sample: it is alive
+                self._on_alive(r, True)
+        elif kind == "pose":
+            if at - r.last_pose_event >= POSE_EVENT_PERIOD and self.status not in TERMINAL:
+                r.last_pose_event = at
+                self.emit(
+                    "pose",
+                    {
+                        "robot": robot,
+                        "x": round(msg.x, 3),
+                        "y": round(msg.y, 3),
+                        "heading": round(msg.heading, 3),
+                        "cell": list(msg.cell),
+                        "step": msg.step,
+                    },
+                    persist=False,
+                )
+            return
+        elif kind == "observation":
+            self.answers.setdefault(msg.landmark, {})[robot] = msg
+        self._wake.set()
+
+    def _on_alive(self, r: RobotState, alive: bool) -> None:
+        if alive == r.alive:
+            return
+        r.alive = alive
+        if self.status in TERMINAL:
+            return
+        if not alive:
+            r.state = None
+            if r.id not in self.lost:
+                self.lost.append(r.id)
+            self.emit(
+                "robot_lost",
+                {"robot": r.id, "reason": "liveliness token lost", "step": self.step},
+            )
+            log.warning("robot lost", extra={"mission": self.id, "robot": r.id})
+        elif r.id in self.lost:
+            self.lost.remove(r.id)
+            self.emit("robot_readmitted", {"robot": r.id, "step": self.step})
+            log.info("robot readmitted", extra={"mission": self.id, "robot": r.id})
+        self._wake.set()
+
+    async def _wait_until(self, pred: Callable[[], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not pred():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            self._wake.clear()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._wake.wait(), min(left, 1.0))
+        return True
+
+    # -- helpers ------------------------------------------------------------------------------
+    @property
+    def b(self) -> Belief:
+        return Belief(self.dom.context_names, self.belief)
+
+    def live(self) -> list[str]:
+        """Robots that can take a plan: alive, not lost, stationary, position known."""
+        return [
+            r
+            for r in self.order
+            if r not in self.lost
+            and self.robots[r].alive
+            and self.robots[r].cell is not None
+            and self.robots[r].state not in (None, "moving")
+        ]
+
+    def goal(self, rid: str) -> tuple[int, int]:
+        return self.dom.goals[self.robots[rid].index]
+
+    def belief_dict(self) -> dict[str, float]:
+        return dict(zip(self.dom.context_names, self.belief, strict=True))
+
+    def _lose(self, rid: str, reason: str) -> None:
+        if rid not in self.lost:
+            self.lost.append(rid)
+            self.emit("robot_lost", {"robot": rid, "reason": reason, "step": self.step})
+
+    async def _set_status(self, status: str, detail: str | None = None) -> None:
+        self.status, self.detail = status, detail
+        if status in TERMINAL:
+            self.phase = "done"
+        await self.persist()
+        self.emit("status", {"status": status, "detail": detail, "step": self.step})
+        self.ctx.hub.put(
+            mission_key(self.id, "status"),
+            MissionStatusMessage(
+                mission=self.id, stamp=time.time(), status=status, detail=detail
+            ).model_dump_json(),
+        )
+        log.info("mission status", extra={"mission": self.id, "status": status, "detail": detail})
+
+    async def _plan_job(self, fn: Callable[..., Any], *args: Any) -> Any:
+        cfg = self.ctx.config
+        for _ in range(600):
+            try:
+                return await self.ctx.pool.run(fn, *args, timeout=cfg.time_limit + cfg.grace)
+            except Overloaded:
+                await asyncio.sleep(0.5)
+            except WorkerCrashed:
+                await asyncio.sleep(0.5)
+        raise MissionError("the solver pool stayed overloaded")
+
+    # -- the controller -----------------------------------------------------------------------
+    async def run(self) -> None:
+        try:
+            await self._run()
+        except asyncio.CancelledError:
+            raise
+        except (PoolClosed, WorkerTimeout) as exc:
+            if isinstance(exc, PoolClosed):
+                return  # shutting down: the mission resumes at the next start
+            await self._set_status("failed", "planning overran its time limit")
+        except MissionError as exc:
+            await self._set_status("failed", str(exc))
+        except Exception as exc:
+            log.exception("mission crashed", extra={"mission": self.id})
+            await self._set_status("failed", f"internal error: {exc}")
+
+    async def _run(self) -> None:
+        if self.status == "pending":
+            await self._set_status("running")
+        else:
+            self.emit("status", {"status": "running", "detail": "resumed", "step": self.step})
+        cfg = self.ctx.config
+        ok = await self._wait_until(
+            lambda: all(
+                self.robots[r].alive and self.robots[r].state not in (None, "moving")
+                for r in self.order
+                if r not in self.lost
+            ),
+            cfg.start_timeout,
+        )
+        if not ok:
+            for r in self.order:
+                st = self.robots[r]
+                if r not in self.lost and not (st.alive and st.state not in (None, "moving")):
+                    self._lose(r, "never connected" if not st.alive else "did not report")
+        if self.phase == "waiting":
+            self.phase = "inference"
+        if self.current is not None:
+            await self._finish_plan()
+        while self.status not in TERMINAL:
+            await self._round()
+
+    async def _round(self) -> None:
+        live = self.live()
+        if not live:
+            lost = ", ".join(self.lost) or "none"
+            raise MissionError(f"no robot left (lost: {lost})")
+        if self.phase == "inference":
+            if entropy(self.b) == 0:
+                self._collapse()
+                await self.persist()
+                return
+            if self.rounds >= MAX_ROUNDS:
+                self._to_stage2_undetermined("round limit reached")
+                return
+            self.rounds += 1
+            res = await self._plan_job(
+                mw.inference_round,
+                self.domain_name,
+                self.algorithm,
+                [self.robots[r].cell for r in live],
+                list(self.belief),
+                list(self.observed),
+                list(self.failed),
+                self.rounds,
+                self.ctx.config.time_limit,
+            )
+            self.failed = list(res.get("failed", []))
+            if res["status"] == "timeout":
+                raise MissionError("stage-1 planning timed out")
+            if res["status"] == "none":
+                missing = self._missing_capability(len(live))
+                if missing is not None:
+                    await self._set_status("failed", missing)
+                    return
+                self._to_stage2_undetermined("no informative landmark can be staffed or reached")
+                return
+            teams = [
+                {
+                    "landmark": t["landmark"],
+                    "robots": [live[i] for i in t["robots"]],
+                    "slots": {live[int(i)]: s for i, s in t["slots"].items()},
+                }
+                for t in res["teams"]
+            ]
+            await self._dispatch("inference", live, res["paths"], teams)
+            await self._finish_plan()
+        else:
+            if all(self.robots[r].cell == self.goal(r) for r in live):
+                await self._complete(live)
+                return
+            if self.replans > MAX_REPLANS:
+                raise MissionError("too many replans")
+            assert self.inferred is not None
+            res = await self._plan_job(
+                mw.navigation_plan,
+                self.domain_name,
+                self.inferred,
+                [self.robots[r].cell for r in live],
+                [self.goal(r) for r in live],
+                self.ctx.config.time_limit,
+            )
+            if res["status"] != "optimal":
+                raise MissionError(f"stage-2 LCBS: {res['status']}")
+            await self._dispatch("execution", live, res["paths"], [], res["costs"])
+            await self._finish_plan()
+
+    def _missing_capability(self, n_live: int) -> str | None:
+        """Why stage 1 cannot go on, when it is the team size; ``None`` otherwise."""
+        need = [
+            (lm.name, lm.team_size)
+            for lm in self.dom.landmarks
+            if lm.name not in self.observed and entropy_reduction(self.b, lm.observations) > EPS
+        ]
+        if not need or any(k <= n_live for _, k in need):
+            return None
+        what = ", ".join(f"{n} needs {k}" for n, k in need)
+        lost = ", ".join(self.lost) or "none"
+        support = ", ".join(sorted(self.b.support))
+        return (
+            f"not enough robots for any remaining landmark: {what} robots; {n_live} alive"
+            f" (lost: {lost}); belief still on {support}"
+        )
+
+    def _to_stage2_undetermined(self, why: str) -> None:
+        self.undetermined = True
+        self.inferred = self.b.most_likely()
+        self.emit("undetermined", {"reason": why, "context": self.inferred, "step": self.step})
+        self._start_stage2()
+
+    def _collapse(self) -> None:
+        self.inferred = self.b.most_likely()
+        self.collapse_step = self.step
+        self.emit(
+            "collapsed",
+            {
+                "context": self.inferred,
+                "order": list(self.dom.order_names(self.inferred)),
+                "step": self.step,
+            },
+        )
+        self._start_stage2()
+
+    def _start_stage2(self) -> None:
+        self.phase = "execution"
+        self.stage2_start = {r: len(t) - 1 for r, t in self.trajectories.items()}
+
+    async def _complete(self, live: list[str]) -> None:
+        for r in live:
+            path = self.trajectories[r][self.stage2_start.get(r, 0) :]
+            self.costs[r] = await asyncio.to_thread(
+                mw.path_costs, self.domain_name, [tuple(c) for c in path], self.goal(r)
+            )
+        lost = [r for r in self.order if r not in live]
+        detail = f"robots lost: {', '.join(lost)}" if lost else None
+        if self.undetermined:
+            await self._set_status("undetermined", detail or "belief did not collapse")
+        else:
+            await self._set_status("completed", detail)
+
+    # -- plans ------------------------------------------------------------------------------
+    async def _dispatch(
+        self,
+        phase: str,
+        ids: list[str],
+        paths: list[list[list[int]]],
+        teams: list[dict[str, Any]],
+        costs: list[list[float]] | None = None,
+    ) -> None:
+        self.plan_id += 1
+        horizon = max(len(p) for p in paths) - 1
+        sense: dict[str, tuple[str, int, int]] = {}
+        for t in teams:
+            at = self.step + max(len(paths[ids.index(r)]) - 1 for r in t["robots"])
+            for r in t["robots"]:
+                sense[r] = (t["landmark"], t["slots"][r], at)
+        self.current = {
+            "plan_id": self.plan_id,
+            "phase": phase,
+            "ids": ids,
+            "paths": paths,
+            "teams": teams,
+            "start_step": self.step,
+            "horizon": horizon,
+            "sense": sense,
+        }
+        await self.persist()
+        self.emit(
+            "plan",
+            {
+                "plan_id": self.plan_id,
+                "phase": phase,
+                "start_step": self.step,
+                "horizon": horizon,
+                "robots": ids,
+                "teams": [{"landmark": t["landmark"], "robots": t["robots"]} for t in teams],
+                "paths": dict(zip(ids, paths, strict=True)),
+                "costs": None if costs is None else dict(zip(ids, costs, strict=True)),
+            },
+        )
+        self._send_plans(ids)
+
+    def _send_plans(self, ids: list[str]) -> None:
+        cur = self.current
+        assert cur is not None
+        now = time.time()
+        for r in ids:
+            path = cur["paths"][cur["ids"].index(r)]
+            lm = cur["sense"].get(r)
+            msg = PlanAssignment(
+                mission=self.id,
+                stamp=now,
+                seq=cur["plan_id"],
+                robot=r,
+                plan_id=cur["plan_id"],
+                phase=cur["phase"],
+                start_step=cur["start_step"],
+                path=[tuple(c) for c in path],
+                landmark=lm[0] if lm else None,
+                slot=lm[1] if lm else None,
+                sense_at=lm[2] if lm else None,
+            )
+            self.ctx.hub.put(msg_key(self.id, r, "plan"), msg.model_dump_json())
+
+    async def _finish_plan(self) -> None:
+        """Wait for the plan in flight, record where the robots went, then sense."""
+        cur = self.current
+        assert cur is not None
+        pid, ids = cur["plan_id"], cur["ids"]
+        speeds = [self.robots[r].speed for r in ids] or [1.0]
+        budget = self.ctx.config.plan_slack + 3.0 * (cur["horizon"] + 1) / min(speeds)
+        deadline = time.monotonic() + budget
+
+        def finished(r: str) -> bool:
+            st = self.robots[r]
+            return st.plan_id == pid and st.state in ("done", "deviated")
+
+        def all_done() -> bool:
+            return all(r in self.lost or finished(r) for r in ids)
+
+        while not all_done():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                for r in ids:
+                    if r not in self.lost and not finished(r):
+                        self._lose(r, f"no progress on plan {pid}")
+                break
+            await self._wait_until(all_done, min(1.0, left))
+            late = [
+                r
+                for r in ids
+                if r not in self.lost and self.robots[r].alive and self.robots[r].plan_id < pid
+            ]
+            if late:
+                self._send_plans(late)
+        deviated = []
+        end_step = cur["start_step"]
+        for r in ids:
+            st = self.robots[r]
+            if st.plan_id == pid:
+                self.trajectories[r].extend([list(c) for c in st.trail])
+                end_step = max(end_step, st.step)
+                if st.state == "deviated":
+                    deviated.append(r)
+        self.step = max(end_step, cur["start_step"] + (0 if deviated else cur["horizon"]))
+        for r, t in self.trajectories.items():  # everyone shares the clock: pad the waits
+            if r in ids and r not in self.lost:
+                t.extend([t[-1]] * (self.step + 1 - len(t)))
+        if deviated:
+            self.replans += 1
+            self.emit(
+                "deviation",
+                {
+                    "plan_id": pid,
+                    "robots": deviated,
+                    "cells": {r: list(self.robots[r].cell or ()) for r in deviated},
+                    "step": self.step,
+                },
+            )
+        if cur["phase"] == "inference":
+            await self._sense(cur)
+        self.current = None
+        await self.persist()
+
+    async def _sense(self, cur: dict[str, Any]) -> None:
+        for t in cur["teams"]:
+            name = t["landmark"]
+            if name in self.observed:
+                continue
+            lm = self.dom.landmarks[self.dom.landmark_index(name)]
+            on = {
+                r: self.robots[r].cell
+                for r in self.order
+                if r not in self.lost and self.robots[r].alive and self.robots[r].cell in lm.slots
+            }
+            if set(on.values()) != set(lm.slots):
+                self.emit(
+                    "sense_skipped",
+                    {
+                        "landmark": name,
+                        "reason": f"{len(set(on.values()))} of {lm.team_size} slots held",
+                        "step": self.step,
+                    },
+                )
+                continue
+            team = sorted(on, key=self.order.index)
+            self.answers[name] = {}
+            req = SenseRequest(
+                mission=self.id, stamp=time.time(), landmark=name, robots=team, step=self.step
+            )
+            self.ctx.hub.put(mission_key(self.id, "sense"), req.model_dump_json())
+
+            def answered(team: list[str] = team, name: str = name) -> bool:
+                got = self.answers.get(name, {})
+                return all(r in got or r in self.lost for r in team)
+
+            await self._wait_until(answered, self.ctx.config.sense_timeout)
+            got = self.answers.pop(name, {})
+            if any(r in self.lost for r in team) or set(got) != set(team):
+                self.emit(
+                    "sense_skipped",
+                    {"landmark": name, "reason": "not every member answered", "step": self.step},
+                )
+                continue
+            seen = {o.observation for o in got.values()}
+            members = {member_name(m): m for m in lm.observations}
+            if len(seen) != 1 or next(iter(seen)) not in members:
+                self.emit(
+                    "sense_skipped",
+                    {"landmark": name, "reason": f"inconsistent answers {sorted(seen)}"},
+                )
+                continue
+            obs_name = next(iter(seen))
+            first = min(got.values(), key=lambda o: o.stamp)
+            cause = first.model_copy(update={"robots": team, "step": self.step})
+            self.belief = update(self.b, members[obs_name]).probs
+            self.observed.append(name)
+            await self.persist()  # persisted before anyone is told
+            h = entropy(self.b)
+            collapsed = h == 0
+            msg = BeliefUpdate(
+                mission=self.id,
+                stamp=time.time(),
+                seq=len(self.observed),
+                belief=self.belief_dict(),
+                entropy=h,
+                step=self.step,
+                cause=cause,
+                collapsed=collapsed,
+                context=self.b.most_likely() if collapsed else None,
+            )
+            self.ctx.hub.put(mission_key(self.id, "belief"), msg.model_dump_json())
+            self.emit(
+                "observation",
+                {"landmark": name, "robots": team, "observation": obs_name, "step": self.step},
+            )
+            self.emit(
+                "belief",
+                {
+                    "belief": self.belief_dict(),
+                    "entropy": h,
+                    "step": self.step,
+                    "cause": name,
+                    "collapsed": collapsed,
+                },
+            )
+            if collapsed:
+                break
+
+    # -- reporting ------------------------------------------------------------------------------
+    def info(self) -> MissionInfo:
+        b = self.b
+        h = entropy(b)
+        return MissionInfo(
+            id=self.id,
+            domain=self.domain_name,
+            algorithm=self.algorithm,
+            status=self.status,  # type: ignore[arg-type]
+            detail=self.detail,
+            phase=self.phase,  # type: ignore[arg-type]
+            step=self.step,
+            plan_id=self.plan_id,
+            belief=self.belief_dict(),
+            entropy=h,
+            collapsed=h == 0,
+            inferred_context=self.inferred,
+            order=None if self.inferred is None else list(self.dom.order_names(self.inferred)),
+            collapse_step=self.collapse_step,
+            observed=self.observed,
+            robots=[
+                RobotInfo(
+                    id=r,
+                    index=st.index,
+                    alive=st.alive and r not in self.lost,
+                    cell=st.cell,
+                    goal=self.goal(r),
+                    state=st.state,
+                    plan_id=st.plan_id,
+                )
+                for r, st in self.robots.items()
+            ],
+            lost=self.lost,
+            replans=self.replans,
+            costs=self.costs,
+            objectives=list(self.dom.costs.names),
+            true_context=self.true_context,
+            events=len(self.events),
+            created=self.created,
+            updated=self.updated,
+        )
+
+    def replay(self) -> dict[str, Any]:
+        """Everything needed to replay the mission: trajectories, events, final state."""
+        return {
+            "format": "mrcussp-mission-replay",
+            "version": 1,
+            "mission": self.info().model_dump(),
+            "trajectories": self.trajectories,
+            "stage2_start": self.stage2_start,
+            "events": self.events,
+        }
+
+
+class MissionManager:
+    """Every mission of this service process; routes hub messages to them."""
+
+    def __init__(
+        self,
+        pool: SolverPool,
+        domains: dict[str, Domain],
+        hub: Hub,
+        store: MissionStore,
+        config: MissionConfig,
+    ) -> None:
+        self.pool = pool
+        self.domains = domains
+        self.hub = hub
+        self.store = store
+        self.config = config
+        self.missions: dict[str, Mission] = {}
+        self.pending_msgs: dict[str, dict[str, Any]] = {}
+
+    async def start(self) -> None:
+        for doc, events in await self.store.load():
+            dom = self.domains.get(doc["domain"])
+            if dom is None:
+                continue
+            m = Mission(
+                doc["id"],
+                dom,
+                doc["domain"],
+                doc["robots"],
+                doc["algorithm"],
+                doc["true_context"],
+                self,
+            )
+            m.restore(doc, events)
+            self.missions[m.id] = m
+            self._replay_alive(m)
+            if m.status not in TERMINAL:
+                log.info("resuming mission", extra={"mission": m.id, "phase": m.phase})
+                self._launch(m)
+
+    def _launch(self, m: Mission) -> None:
+        m.task = asyncio.get_running_loop().create_task(m.run(), name=f"mission-{m.id}")
+
+    def _replay_alive(self, m: Mission) -> None:
+        """Liveliness and status seen before the mission existed (history on start-up)."""
+        for robot, msgs in self.pending_msgs.pop(m.id, {}).items():
+            for kind, msg, at in msgs:
+                m.on_message(kind, robot, msg, at)
+
+    def on_message(self, kind: str, mission: str, robot: str, msg: Any, at: float) -> None:
+        m = self.missions.get(mission)
+        if m is not None:
+            m.on_message(kind, robot, msg, at)
+            return
+        if kind in ("alive", "status"):  # remember the latest, for a mission posted later
+            per = self.pending_msgs.setdefault(mission, {})
+            lst = per.setdefault(robot, [])
+            if kind == "alive":
+                lst[:] = [x for x in lst if x[0] != "alive"]
+            else:
+                lst[:] = [x for x in lst if x[0] != "status"]
+            lst.append((kind, msg, at))
+            if len(self.pending_msgs) > 1000:
+                self.pending_msgs.pop(next(iter(self.pending_msgs)))
+
+    async def create(self, req: MissionRequest) -> Mission:
+        dom = self.domains.get(req.domain)
+        if dom is None:
+            raise MissionError(
+                f"unknown built-in domain {req.domain!r}; have {', '.join(self.domains)}"
+            )
+        ids = [f"r{i}" for i in range(req.robots)] if isinstance(req.robots, int) else req.robots
+        if len(set(ids)) != len(ids):
+            raise MissionError("robot ids must be unique")
+        if len(ids) > dom.max_robots:
+            raise MissionError(f"{len(ids)} robots; {req.domain} defines {dom.max_robots}")
+        if req.true_context is not None and req.true_context not in dom.context_names:
+            raise MissionError(
+                f"unknown context {req.true_context!r}; have {list(dom.context_names)}"
+            )
+        mid = req.id or uuid.uuid4().hex[:12]
+        if mid in self.missions:
+            raise MissionError(f"mission {mid!r} exists")
+        m = Mission(mid, dom, req.domain, ids, req.algorithm, req.true_context, self)
+        self.missions[mid] = m
+        await m.persist()
+        self._replay_alive(m)
+        self._launch(m)
+        return m
+
+    async def cancel(self, mid: str) -> Mission | None:
+        m = self.missions.get(mid)
+        if m is None:
+            return None
+        if m.status in TERMINAL:
+            return m
+        if m.task is not None:
+            m.task.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await m.task
+        await m._set_status("cancelled", "cancelled by DELETE")
+        return m
+
+    async def close(self) -> None:
+        """Stop every controller (the missions stay ``running`` in the store) and the store."""
+        tasks = [m.task for m in self.missions.values() if m.task is not None]
+        for t in tasks:
+            t.cancel()
+        for t in tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await t
+        for m in self.missions.values():
+            for q in list(m.subscribers):
+                q.put_nowait(None)
+        await self.store.close()
