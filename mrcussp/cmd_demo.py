@@ -1,60 +1,166 @@
-"""``mrcussp demo``: LCBS on the bundled room-32-32-4 instance with two objectives."""
+"""``mrcussp demo``: a live mission over zenoh on loopback, end to end.
+
+Starts the service (the zenoh hub) and one ``mrcussp agent`` process per robot, posts the
+mission, prints the belief as it evolves (from the server-sent events), then a summary
+(steps to collapse, inferred context, per-robot costs), writes the replay (JSON) and a PNG
+of the trajectories, and stops every process it started.
+"""
 
 from __future__ import annotations
 
 import argparse
-from importlib import resources
+import json
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
 
-import numpy as np
+from mrcussp.errors import UsageError
 
-from planner import CostModel, MapfProblem, Objective, lcbs, validate_plan
-from planner.movingai import parse_map, parse_scen
+DEFAULT_CONTEXT = {
+    "salp-hardware": "strong-current",
+    "salp": "coral-sensitive",
+    "warehouse": "congested",
+    "warehouse-hardware": "congested",
+    "forestfire": "dense-smoke",
+}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="run the bundled demo end to end")
-    p.add_argument("--robots", type=int, default=12)
-    p.add_argument("-t", "--time-limit", type=float, default=60.0)
+    p = sub.add_parser("demo", help="a live mission: service + agent processes over zenoh")
+    p.add_argument(
+        "--domain", default="salp-hardware", help="salp-hardware (default), warehouse, forestfire"
+    )
+    p.add_argument("--robots", type=int, default=5)
+    p.add_argument("--true-context", default=None, help="the agents' world (default per domain)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--slip", type=float, default=None, help="slip probability (default: domain)")
+    p.add_argument("--speed", type=float, default=5.0, help="cells per second")
+    p.add_argument("--out", type=Path, default=Path("demo-output"), help="replay and PNG here")
+    p.add_argument("--timeout", type=float, default=180.0, help="seconds for the whole mission")
     p.set_defaults(func=run)
 
 
-def bundled_problem(robots: int) -> MapfProblem:
-    base = resources.files("planner") / "data" / "movingai"
-    grid = parse_map((base / "room-32-32-4.map").read_text(), name="room-32-32-4")
-    rows = parse_scen((base / "room-32-32-4-even-1.scen").read_text())
-    # second objective: "exposure", 1 on the cells of the map's corridor cross (rows and
-    # columns 15-16), 0 elsewhere: robots that put it first avoid the central crossing
-    exposure = np.zeros((grid.height, grid.width))
-    exposure[15:17, :] = 1
-    exposure[:, 15:17] = 1
-    objs = (Objective("exposure", exposure), Objective("time", np.ones_like(exposure)))
-    return MapfProblem(
-        grid,
-        CostModel(grid, objs),
-        [r.start for r in rows[:robots]],
-        [r.goal for r in rows[:robots]],
-    )
+def _fmt_belief(b: dict[str, float]) -> str:
+    return "  ".join(f"{c}={p:.2f}" for c, p in b.items())
 
 
 def run(args: argparse.Namespace) -> int:
-    problem = bundled_problem(args.robots)
-    names = problem.costs.names
-    print(f"demo: {problem.num_agents} robots on room-32-32-4, objectives {', '.join(names)}")
-    code = 0
-    for order in ((0, 1), (1, 0)):
-        res = lcbs(problem, order, time_limit=args.time_limit)
-        label = " > ".join(names[i] for i in order)
-        print(
-            f"\norder {label}: {res.status.value} in {res.stats.seconds:.2f} s "
-            f"({res.stats.ct_expanded} CT nodes)"
+    from planner.builtin import resolve_domain
+    from robot_agent.launch import Fleet
+
+    domain = resolve_domain(args.domain)
+    ctx = args.true_context or DEFAULT_CONTEXT.get(args.domain, domain.context_names[0])
+    if ctx not in domain.context_names:
+        raise UsageError(f"unknown context {ctx!r}; {args.domain} has {domain.context_names}")
+    if not 1 <= args.robots <= domain.max_robots:
+        raise UsageError(f"--robots must be 1..{domain.max_robots}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    mission = f"demo-{int(time.time())}"
+    ids = [f"r{i}" for i in range(args.robots)]
+    work = Path(tempfile.mkdtemp(prefix="mrcussp-demo-"))
+    fleet = Fleet(work)
+    print(f"demo: {args.domain}, {args.robots} robots, world context {ctx!r} (agents only)")
+    print(f"demo: service http {fleet.url}, zenoh hub {fleet.endpoint}, logs in {work}")
+    code = 1
+    try:
+        fleet.start_service()
+        for r in ids:
+            fleet.start_agent(
+                r, mission, args.domain, ctx, seed=args.seed, speed=args.speed, slip=args.slip
+            )
+        fleet.request(
+            "POST",
+            "/missions",
+            {"id": mission, "domain": args.domain, "robots": ids, "true_context": ctx},
         )
-        if not res.solved:
-            code = 1
-            continue
-        bad = validate_plan(problem, res.paths, res.costs)
-        print("validator: " + ("ok" if not bad else bad[0].message))
-        print("total: " + ", ".join(f"{n}={v}" for n, v in zip(names, res.total, strict=True)))
-        for i, (p, c) in enumerate(zip(res.paths, res.costs, strict=True)):
-            print(f"  robot {i:2d} {p[0]} -> {p[-1]}: {len(p) - 1:3d} steps, cost {list(c)}")
-        code = code or (1 if bad else 0)
+        deadline = time.monotonic() + args.timeout
+        print(f"\nstep  belief ({', '.join(domain.context_names)})")
+        prior = dict(zip(domain.context_names, domain.prior.probs, strict=True))
+        print(f"{0:4d}  {_fmt_belief(prior)}")
+        for kind, data in fleet.events(mission, timeout=max(5.0, args.timeout)):
+            _print_event(kind, data)
+            if time.monotonic() > deadline:
+                print("demo: timeout; cancelling the mission")
+                fleet.request("DELETE", f"/missions/{mission}")
+                break
+        info = fleet.request("GET", f"/missions/{mission}")
+        replay = fleet.request("GET", f"/missions/{mission}/replay")
+        code = _summary(info, replay, domain, args.out, mission)
+        fleet.wait_agents(10.0)  # they exit on the mission's final status
+    finally:
+        fleet.close()
+    print("demo: every process stopped")
     return code
+
+
+def _print_event(kind: str, d: dict[str, Any]) -> None:
+    if kind == "plan":
+        teams = ", ".join(f"{t['landmark']} <- {'+'.join(t['robots'])}" for t in d["teams"])
+        print(
+            f"{d['start_step']:4d}  plan {d['plan_id']} ({d['phase']}, {d['horizon']} steps)"
+            + (f": {teams}" if teams else ": LCBS to the goals")
+        )
+    elif kind == "observation":
+        team = "+".join(d["robots"])
+        print(f"{d['step']:4d}  {d['landmark']} sensed by {team}: {d['observation']}")
+    elif kind == "belief":
+        print(f"{d['step']:4d}  {_fmt_belief(d['belief'])}   H={d['entropy']}")
+    elif kind == "collapsed":
+        print(f"{d['step']:4d}  belief collapsed: {d['context']} (order {' > '.join(d['order'])})")
+    elif kind in ("robot_lost", "robot_readmitted", "deviation", "sense_skipped", "undetermined"):
+        print(f"{d.get('step', 0):4d}  {kind}: {json.dumps(d)}")
+    elif kind == "status":
+        why = f" ({d['detail']})" if d["detail"] else ""
+        print(f"{d['step']:4d}  mission {d['status']}{why}")
+
+
+def _summary(
+    info: dict[str, Any], replay: dict[str, Any], domain: Any, out: Path, mission: str
+) -> int:
+    from robot_agent.plot import plot_replay
+
+    print("\nsummary")
+    why = f" ({info['detail']})" if info["detail"] else ""
+    print(f"  status:            {info['status']}{why}")
+    print(f"  steps to collapse: {info['collapse_step']}")
+    print(f"  inferred context:  {info['inferred_context']} (true: {info['true_context']})")
+    if info["order"]:
+        print(f"  order:             {' > '.join(info['order'])}")
+    print(f"  total steps:       {info['step']}, replans {info['replans']}")
+    print(f"  per-robot stage-2 costs ({', '.join(info['objectives'])}):")
+    for r in info["robots"]:
+        c = info["costs"].get(r["id"])
+        at = "at goal" if r["cell"] == r["goal"] else f"at {r['cell']}, goal {r['goal']}"
+        print(f"    {r['id']}: {c if c is not None else '-'}  ({at})")
+    bad = _validate(domain, info, replay)
+    print("  validator: " + ("ok" if not bad else bad))
+    rp = out / f"{mission}.replay.json"
+    rp.write_text(json.dumps(replay, indent=1))
+    png = plot_replay(domain, replay, out / f"{mission}.png")
+    print(f"  replay: {rp}\n  trajectories: {png}")
+    ok = info["status"] == "completed" and info["inferred_context"] == info["true_context"]
+    return 0 if ok and not bad else 1
+
+
+def _validate(domain: Any, info: dict[str, Any], replay: dict[str, Any]) -> str:
+    """Check the executed stage-2 trajectories with the planner's independent validator."""
+    from planner import MapfProblem, validate_plan
+
+    live = [r for r in info["robots"] if r["alive"]]
+    if info["status"] != "completed" or not live:
+        return f"not checked (mission {info['status']})"
+    paths = []
+    for r in live:
+        traj = replay["trajectories"][r["id"]]
+        paths.append([tuple(c) for c in traj[replay["stage2_start"].get(r["id"], 0) :]])
+    horizon = max(len(p) for p in paths)
+    paths = [p + [p[-1]] * (horizon - len(p)) for p in paths]
+    problem = MapfProblem(
+        domain.grid,
+        domain.costs,
+        tuple(p[0] for p in paths),
+        tuple(tuple(r["goal"]) for r in live),
+    )
+    bad = validate_plan(problem, paths)
+    return "" if not bad else f"{len(bad)} violations, first: {bad[0].message}"
