@@ -276,11 +276,9 @@ class Mission:
         self._wake.set()
 
     def _on_alive(self, r: RobotState, alive: bool) -> None:
-        if alive == r.alive:
-            return
+        if alive == r.alive or self.status in TERMINAL:
+            return  # after the end, agents leaving do not change the final report
         r.alive = alive
-        if self.status in TERMINAL:
-            return
         if not alive:
             r.state = None
             if r.id not in self.lost:
@@ -379,7 +377,7 @@ class Mission:
         if self.status == "pending":
             await self._set_status("running")
         else:
-            self.emit("status", {"status": "running", "detail": "resumed", "step": self.step})
+            self.emit("resumed", {"phase": self.phase, "plan_id": self.plan_id, "step": self.step})
         cfg = self.ctx.config
         ok = await self._wait_until(
             lambda: all(
