@@ -56,6 +56,7 @@ from dataclasses import dataclass, replace
 
 from planner.budget import Budget, BudgetExceeded
 from planner.constraints import AgentConstraints, ConflictTable, Constraint, Kind
+from planner.errors import InvalidProblem
 from planner.lastar import LowLevelEnv, SinglePath, plan_single
 from planner.meta_agent import path_cost, plan_joint
 from planner.problem import MapfProblem
@@ -68,11 +69,10 @@ ConsList = tuple[Constraint, "ConsList"] | None
 class LcbsConfig:
     """Tuning knobs; the defaults are what ``bench/`` measured best."""
 
-    #: merge two (meta-)agents after this many splits between them on one branch;
-    #: ``None``: 3 when the leading objective can cost zero (plateaus need merging to end),
-    #: else 8 (plain CBS already terminates on feasible instances; merging still makes
-    #: infeasibility provable)
-    merge_threshold: int | None = None
+    #: merge two (meta-)agents after this many splits between them on one branch (any
+    #: finite value keeps LCBS finite; 5 measured best over the paper domains and the
+    #: small plateau instances of the tests, see bench/)
+    merge_threshold: int = 5
     #: CBSH-style lower bound from a matching of cardinal conflicts
     heuristic: bool = True
     bypass: bool = True
@@ -226,13 +226,11 @@ class _Solver:
             env = LowLevelEnv(problem.grid, self.order, problem.costs, config.horizon)
         self.env = env
         self.init_cons = init_cons
-        threshold = config.merge_threshold
-        if threshold is None:
-            lead = self.order.ranks[0]
-            cm = problem.costs
-            positive = min(cm.move[lead]) > 0 and min(cm.wait[lead]) > 0
-            threshold = 8 if positive else 3
-        self.merge_threshold: int = threshold
+        if config.merge_threshold < 1:
+            raise InvalidProblem(
+                f"merge_threshold must be at least 1, got {config.merge_threshold}"
+            )
+        self.merge_threshold = config.merge_threshold
         self.pair_cache: dict[tuple[int, int], int | None] = {}
         self.size = problem.grid.size
         self.starts = problem.start_cells

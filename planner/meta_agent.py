@@ -51,6 +51,8 @@ def plan_joint(
     def park_options(pos: tuple[int, ...], mask: int, t: int) -> list[tuple[int, int]]:
         """(mask, extra conflicts) after optional parking of members at their goals."""
         opts = [(mask, 0)]
+        if not any(pos[i] == goals[i] for i in range(k)):
+            return opts
         for i in range(k):
             if mask >> i & 1 or pos[i] != goals[i] or not cons[i].may_finish(goals[i], t):
                 continue
@@ -146,6 +148,13 @@ def _joint_moves(
     """All combinations of member moves without internal vertex or swap conflicts."""
     out: list[tuple[tuple[int, ...], int, int]] = []
     k = len(pos)
+    if k == 2:  # the common meta-agent: two plain loops
+        p0, p1 = pos
+        for u0, c0, n0 in options[0]:
+            for u1, c1, n1 in options[1]:
+                if u0 != u1 and not (u0 == p1 and u1 == p0):
+                    out.append(((u0, u1), c0 + c1, n0 + n1))
+        return out
 
     def rec(i: int, cur: list[int], cost: int, con: int) -> None:
         if i == k:
