@@ -50,6 +50,7 @@ from planner.costs import CostModel, LexOrder, Objective
 from planner.errors import InvalidProblem
 from planner.grid import XY, Grid
 from planner.movingai import load_cost, load_map
+from planner.problem import check_cells
 
 FORMAT = "mrcussp-domain"
 VERSION = 1
@@ -136,8 +137,8 @@ class Domain:
         goals = tuple((int(x), int(y)) for x, y in self.goals)
         if len(starts) != len(goals):
             raise InvalidProblem(f"{len(starts)} robot starts but {len(goals)} goals")
-        _check_cells(self.grid, starts, "start")
-        _check_cells(self.grid, goals, "goal")
+        check_cells(self.grid, starts, "start")
+        check_cells(self.grid, goals, "goal")
         object.__setattr__(self, "starts", starts)
         object.__setattr__(self, "goals", goals)
         if not (0.0 <= self.slip < 1.0):
@@ -244,22 +245,6 @@ def _check_landmark(grid: Grid, lm: Landmark, contexts: set[str]) -> None:
         )
 
 
-def _check_cells(grid: Grid, cells: Sequence[XY], what: str) -> None:
-    seen: dict[XY, int] = {}
-    for i, xy in enumerate(cells):
-        if not grid.in_bounds(xy):
-            raise InvalidProblem(
-                f"robot {i}: {what} (x={xy[0]}, y={xy[1]}) is outside the"
-                f" {grid.width}x{grid.height} map"
-            )
-        if not grid.is_free(xy):
-            raise InvalidProblem(f"robot {i}: {what} (x={xy[0]}, y={xy[1]}) is on an obstacle")
-        if xy in seen:
-            raise InvalidProblem(f"robots {seen[xy]} and {i} share the {what} {xy}")
-        seen[xy] = i
-
-
-# -- file format --------------------------------------------------------------------------
 def _get(obj: Mapping[str, Any], key: str, where: str) -> Any:
     if not isinstance(obj, Mapping):
         raise InvalidProblem(f"{where}: expected an object")

@@ -40,8 +40,8 @@ class MapfProblem:
             raise InvalidProblem(f"{len(starts)} starts but {len(goals)} goals")
         if not starts:
             raise InvalidProblem("at least one robot is required")
-        _check_cells(self.grid, starts, "start")
-        _check_cells(self.grid, goals, "goal")
+        check_cells(self.grid, starts, "start")
+        check_cells(self.grid, goals, "goal")
 
     @property
     def num_agents(self) -> int:
@@ -56,7 +56,8 @@ class MapfProblem:
         return tuple(self.grid.cell(g) for g in self.goals)
 
 
-def _check_cells(grid: Grid, cells: Sequence[XY], what: str) -> None:
+def check_cells(grid: Grid, cells: Sequence[XY], what: str) -> None:
+    """Raise :class:`InvalidProblem` unless every cell is free, in bounds and distinct."""
     seen: dict[XY, int] = {}
     for i, xy in enumerate(cells):
         if not grid.in_bounds(xy):
