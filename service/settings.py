@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -42,8 +43,11 @@ class Settings(BaseSettings):
     shutdown_grace: float = Field(default=5.0, ge=0)
     #: live missions (docs/missions.md): the zenoh hub the agents connect to ("" disables)
     zenoh_listen: str = "tcp/127.0.0.1:7447"
-    #: SQLite file of the live missions (created on the first mission)
-    missions_db: str = "mrcussp-missions.sqlite3"
+    #: SQLite file of the live missions (created on the first mission; default in the
+    #: system's temporary directory: set it for missions that must outlive a reboot)
+    missions_db: str = Field(
+        default_factory=lambda: os.path.join(tempfile.gettempdir(), "mrcussp", "missions.sqlite3")
+    )
     #: planning budget of one mission round, and how long a mission waits for its robots
     mission_time_limit: float = Field(default=30.0, gt=0)
     mission_start_timeout: float = Field(default=30.0, gt=0)

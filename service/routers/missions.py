@@ -9,12 +9,16 @@ from collections.abc import AsyncIterator
 from fastapi import APIRouter, Header, Request
 from fastapi.responses import StreamingResponse
 
-from schemas.common import ErrorDetail
+from schemas.common import ErrorDetail, ErrorResponse
 from schemas.missions import MissionInfo, MissionRequest
 from service.errors import ApiError, invalid
-from service.missions import MissionError, MissionManager
+from service.missions import Mission, MissionError, MissionManager
 
 router = APIRouter(tags=["missions"])
+
+_503 = {"model": ErrorResponse, "description": "live missions unavailable (no zenoh hub)"}
+_404 = {"model": ErrorResponse, "description": "no such mission"}
+_422 = {"model": ErrorResponse, "description": "bad input: the field and the reason"}
 
 
 def _manager(request: Request) -> MissionManager:
@@ -25,14 +29,16 @@ def _manager(request: Request) -> MissionManager:
     return mgr
 
 
-def _get(mgr: MissionManager, mission_id: str):  # type: ignore[no-untyped-def]
+def _get(mgr: MissionManager, mission_id: str) -> Mission:
     m = mgr.missions.get(mission_id)
     if m is None:
         raise ApiError(404, "not_found", f"no mission {mission_id!r}")
     return m
 
 
-@router.post("/missions", response_model=MissionInfo, status_code=201)
+@router.post(
+    "/missions", response_model=MissionInfo, status_code=201, responses={422: _422, 503: _503}
+)
 async def create_mission(body: MissionRequest, request: Request) -> MissionInfo:
     """Start a live mission. The robots are agent processes (``mrcussp agent``) connected to
     this service's zenoh hub; robot ``i`` starts at the domain's start ``i``."""
@@ -44,23 +50,31 @@ async def create_mission(body: MissionRequest, request: Request) -> MissionInfo:
     return m.info()
 
 
-@router.get("/missions", response_model=list[MissionInfo])
+@router.get("/missions", response_model=list[MissionInfo], responses={503: _503})
 async def list_missions(request: Request) -> list[MissionInfo]:
     return [m.info() for m in _manager(request).missions.values()]
 
 
-@router.get("/missions/{mission_id}", response_model=MissionInfo)
+@router.get("/missions/{mission_id}", response_model=MissionInfo, responses={404: _404, 503: _503})
 async def get_mission(mission_id: str, request: Request) -> MissionInfo:
     return _get(_manager(request), mission_id).info()
 
 
-@router.get("/missions/{mission_id}/replay")
+@router.get("/missions/{mission_id}/replay", responses={404: _404, 503: _503})
 async def get_replay(mission_id: str, request: Request) -> dict:  # type: ignore[type-arg]
     """Trajectories, every persisted event and the final state (the demo's replay file)."""
     return _get(_manager(request), mission_id).replay()
 
 
-@router.get("/missions/{mission_id}/events")
+@router.get(
+    "/missions/{mission_id}/events",
+    response_class=StreamingResponse,
+    responses={
+        200: {"content": {"text/event-stream": {}}, "description": "server-sent events"},
+        404: _404,
+        503: _503,
+    },
+)
 async def mission_events(
     mission_id: str,
     request: Request,
@@ -84,7 +98,9 @@ async def mission_events(
     )
 
 
-@router.delete("/missions/{mission_id}", response_model=MissionInfo)
+@router.delete(
+    "/missions/{mission_id}", response_model=MissionInfo, responses={404: _404, 503: _503}
+)
 async def delete_mission(mission_id: str, request: Request) -> MissionInfo:
     """Cancel a running mission (its agents are told and stop); a finished one is unchanged."""
     mgr = _manager(request)
