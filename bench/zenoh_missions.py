@@ -82,12 +82,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--true-context", default="congested")
     ap.add_argument("--rate", type=float, default=10.0, help="pose messages per second")
     ap.add_argument("--speed", type=float, default=8.0, help="cells per second")
-    ap.add_argument("--duration", type=float, default=150.0, help="bound of the whole mission")
+    ap.add_argument("--duration", type=float, default=240.0, help="bound of the whole mission")
+    ap.add_argument("--time-limit", type=float, default=90.0, help="seconds per planning round")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
     args = ap.parse_args(argv)
 
     work = Path(tempfile.mkdtemp(prefix="zenoh-bench-"))
-    fleet = Fleet(work, env={"MRCUSSP_MISSION_START_TIMEOUT": "120"})
+    env = {
+        "MRCUSSP_MISSION_START_TIMEOUT": "120",
+        "MRCUSSP_MISSION_TIME_LIMIT": str(args.time_limit),
+    }
+    fleet = Fleet(work, env=env)
     ids = [f"r{i}" for i in range(args.robots)]
     mission = f"bench-{int(time.time())}"
     t_start = time.monotonic()

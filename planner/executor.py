@@ -106,14 +106,15 @@ class Stage1Policy(Protocol):
 
 
 def default_search_config() -> LcbsConfig:
-    """CBS/LCBS settings for both stages: merge a pair after 3 splits.
+    """CBS/LCBS settings for both stages: merge a pair after 5 splits.
 
-    Measured on the built-in domains: with a higher threshold some stage-1 group plans
+    Measured on the built-in domains: with threshold 24 some stage-1 group plans
     (forestfire, 10 robots) and stage-2 replans (salp, 5 robots) ran into their deadline,
-    while with 3 they finished in under 2 s. The threshold only affects speed: LCBS is
+    while with 3 they finished in under 2 s; 5 solved 35-robot salp stage 2 where 3 did
+    not (strong-current, seed 0). The threshold only affects speed: LCBS is
     lexicographically optimal for any threshold.
     """
-    return LcbsConfig(merge_threshold=3)
+    return LcbsConfig(merge_threshold=5)
 
 
 @dataclass(frozen=True)
