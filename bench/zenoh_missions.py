@@ -75,6 +75,10 @@ def _summ(xs: list[float]) -> dict[str, Any]:
     }
 
 
+def _ms(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2f}"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robots", type=int, default=35)
@@ -184,10 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("belief_update_latency", "plan_dispatch_latency", "plan_transport_latency"):
         s = result[name]
 
-        def f(v: float | None) -> str:
-            return "-" if v is None else f"{v:.2f}"
-
-        print(f"{name:<34}{s['n']:>6}{f(s['p50_ms']):>10}{f(s['p99_ms']):>10}{f(s['max_ms']):>10}")
+        p50, p99, mx = (_ms(s[k]) for k in ("p50_ms", "p99_ms", "max_ms"))
+        print(f"{name:<34}{s['n']:>6}{p50:>10}{p99:>10}{mx:>10}")
     if cpu:
         print(
             f"service CPU {cpu['service_cpu_s']:.2f} s over {cpu['wall_s']:.1f} s"

@@ -100,7 +100,8 @@ class MissionStore:
         self._exec.submit(self._event, mission, seq, kind, data)
 
     async def load(self) -> list[tuple[dict[str, Any], list[dict[str, Any]]]]:
-        return await self._run(self._load)  # type: ignore[no-any-return]
+        out: list[tuple[dict[str, Any], list[dict[str, Any]]]] = await self._run(self._load)
+        return out
 
     async def close(self) -> None:
         await self._run(self._close)

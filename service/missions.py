@@ -226,12 +226,13 @@ class Mission:
                 return
             while True:
                 try:
-                    ev = await asyncio.wait_for(q.get(), 10.0)
+                    got = await asyncio.wait_for(q.get(), 10.0)
                 except TimeoutError:
                     yield {"type": "keepalive", "data": {}}
                     continue
-                if ev is None:
+                if got is None:
                     return
+                ev = got
                 if "seq" in ev:
                     if ev["seq"] <= last:
                         continue
@@ -341,7 +342,10 @@ class Mission:
         self.ctx.hub.put(
             mission_key(self.id, "status"),
             MissionStatusMessage(
-                mission=self.id, stamp=time.time(), status=status, detail=detail
+                mission=self.id,
+                stamp=time.time(),
+                status=status,  # type: ignore[arg-type]
+                detail=detail,
             ).model_dump_json(),
         )
         log.info("mission status", extra={"mission": self.id, "status": status, "detail": detail})
@@ -508,7 +512,7 @@ class Mission:
         for r in live:
             path = self.trajectories[r][self.stage2_start.get(r, 0) :]
             self.costs[r] = await asyncio.to_thread(
-                mw.path_costs, self.domain_name, [tuple(c) for c in path], self.goal(r)
+                mw.path_costs, self.domain_name, [(c[0], c[1]) for c in path], self.goal(r)
             )
         lost = [r for r in self.order if r not in live]
         detail = f"robots lost: {', '.join(lost)}" if lost else None

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import AsyncIterator
+from typing import Any
 
 from fastapi import APIRouter, Header, Request
 from fastapi.responses import StreamingResponse
@@ -61,7 +62,7 @@ async def get_mission(mission_id: str, request: Request) -> MissionInfo:
 
 
 @router.get("/missions/{mission_id}/replay", responses={404: _404, 503: _503})
-async def get_replay(mission_id: str, request: Request) -> dict:  # type: ignore[type-arg]
+async def get_replay(mission_id: str, request: Request) -> dict[str, Any]:
     """Trajectories, every persisted event and the final state (the demo's replay file)."""
     return _get(_manager(request), mission_id).replay()
 
