@@ -46,6 +46,10 @@ from planner.costs import CostModel, LexOrder, Packing
 from planner.grid import Grid
 
 CHECK_EVERY = 512
+#: conflicts with other agents ride in the low bits of g (a tie-breaker after the cost);
+#: 2^32 conflicts in one path is out of reach, so the comparison stays lexicographic
+CC_BITS = 32
+CC_MASK = (1 << CC_BITS) - 1
 
 
 @dataclass(frozen=True)
@@ -142,24 +146,26 @@ def plan_single(
     start_key = start
     if start in ranges and ranges[start] <= 0:
         return None
-    best: dict[int, tuple[int, int]] = {start_key: (0, 0)}
+    # (g, conflicts) is compared lexicographically as one integer: g << CC_BITS | conflicts
+    best: dict[int, int] = {start_key: 0}
     parent: dict[int, int] = {start_key: -1}
     h0 = h[start]
     assert h0 is not None
-    # entries: (f, conflicts, h, seq, cell, time, key); cell -1 marks a parked terminal
-    heap: list[tuple[int, int, int, int, int, int, int]] = [(h0, 0, h0, 0, start, 0, start_key)]
+    # entries: (f << CC_BITS | conflicts, h, seq, cell, time, key); cell -1: parked terminal
+    heap: list[tuple[int, int, int, int, int, int]] = [(h0 << CC_BITS, h0, 0, start, 0, start_key)]
+    last_c = cons.last_time
     seq = 1
     expanded = 0
     while heap:
-        f, cc, hv, _, v, t, key = heapq.heappop(heap)
+        fcc, hv, _, v, t, key = heapq.heappop(heap)
         if v < 0:
             if budget is not None:
                 budget.charge(expanded)
             if pruned:
                 env.horizon_hits += 1
-            return SinglePath(_reconstruct(parent, key, size, t), f, cc)
-        g = f - hv
-        if best[key] != (g, cc):
+            return SinglePath(_reconstruct(parent, key, size, t), fcc >> CC_BITS, fcc & CC_MASK)
+        gcc = fcc - (hv << CC_BITS)
+        if best[key] != gcc:
             continue
         expanded += 1
         if budget is not None and expanded % CHECK_EVERY == 0:
@@ -167,7 +173,7 @@ def plan_single(
             expanded = 0
         if v == goal and not goal_blocked and cons.may_finish(goal, t):
             extra = table.later_visits(goal, t) if use_table else 0
-            heapq.heappush(heap, (g, cc + extra, 0, seq, -1, t, key))
+            heapq.heappush(heap, (gcc + extra, 0, seq, -1, t, key))
             seq += 1
         nt = t + 1
         if nt == horizon + 1:
@@ -175,31 +181,32 @@ def plan_single(
             continue
         kt = (nt if nt < t_stat else t_stat) * size
         base_e = t * size
+        constrained = nt <= last_c
         for u in (*nbrs[v], v):
-            if nt * size + u in vertex or (base_e + v) * size + u in edge:
+            if constrained and (nt * size + u in vertex or (base_e + v) * size + u in edge):
                 continue
-            r = ranges.get(u)
-            if r is not None and nt >= r:
-                continue
+            if ranges:
+                r = ranges.get(u)
+                if r is not None and nt >= r:
+                    continue
             hu = h[u]
             if hu is None:
                 continue
-            ng = g + (wait[v] if u == v else move[u])
-            ncc = cc
+            ngcc = gcc + ((wait[v] if u == v else move[u]) << CC_BITS)
             if use_table:
-                ncc += tvertex.get(nt * size + u, 0)
+                ngcc += tvertex.get(nt * size + u, 0)
                 p = tparked.get(u)
                 if p is not None and nt > p:
-                    ncc += 1
+                    ngcc += 1
                 if u != v:
-                    ncc += tedge.get((base_e + u) * size + v, 0)
+                    ngcc += tedge.get((base_e + u) * size + v, 0)
             nkey = kt + u
             old = best.get(nkey)
-            if old is not None and old <= (ng, ncc):
+            if old is not None and old <= ngcc:
                 continue
-            best[nkey] = (ng, ncc)
+            best[nkey] = ngcc
             parent[nkey] = key
-            heapq.heappush(heap, (ng + hu, ncc, hu, seq, u, nt, nkey))
+            heapq.heappush(heap, (ngcc + (hu << CC_BITS), hu, seq, u, nt, nkey))
             seq += 1
     if budget is not None:
         budget.charge(expanded)
