@@ -1,4 +1,4 @@
-"""``mrcussp plan``: LCBS on a MovingAI map and scenario."""
+"""``mrcussp plan``: LCBS (or a stage-2 baseline) on a MovingAI map and scenario."""
 
 from __future__ import annotations
 
@@ -12,7 +12,20 @@ from mrcussp.errors import UsageError
 from planner import CostModel, MapfProblem, Objective, PlanResult, lcbs, validate_plan
 from planner.movingai import load_cost, load_map, load_scen
 
-ALGORITHMS = ("lcbs",)
+#: ``bbmocbs-k`` may also be spelled ``bbmocbs-<k>`` (e.g. ``bbmocbs-3``); plain ``bbmocbs-k``
+#: means ``k = 1``, as the paper uses it.
+ALGORITHMS = ("lcbs", "scalarized", "mocbs", "bbmocbs-k")
+
+
+def _algorithm(text: str) -> str:
+    if text in ALGORITHMS:
+        return text
+    head, _, k = text.partition("bbmocbs-")
+    if head == "" and k.isdigit() and int(k) >= 1:
+        return text
+    raise argparse.ArgumentTypeError(
+        f"unknown algorithm {text!r}; choose from {', '.join(ALGORITHMS)} (or bbmocbs-<k>)"
+    )
 
 
 def _int_list(text: str) -> list[int]:
@@ -34,7 +47,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-t", "--time-limit", type=float, default=60.0, help="seconds (default 60)")
     p.add_argument("--max-expansions", type=int, default=None)
     p.add_argument("--horizon", type=int, default=None, help="cap on arrival times")
-    p.add_argument("--algorithm", choices=ALGORITHMS, default="lcbs")
+    p.add_argument(
+        "--algorithm",
+        type=_algorithm,
+        default="lcbs",
+        metavar="{" + ",".join(ALGORITHMS) + "}",
+        help='lcbs (default), scalarized, mocbs (adds "frontier") or bbmocbs-k',
+    )
+    p.add_argument(
+        "--scalar-m", type=int, default=None, help="scalarized: base M (default: sampled)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
@@ -58,8 +80,8 @@ def load_problem(map_path: str, scen_path: str, k: int, cost_paths: Sequence[str
     return MapfProblem(grid, costs, starts, tuple(r.goal for r in rows[:k]))
 
 
-def result_json(res: PlanResult) -> dict:
-    return {
+def result_json(res: PlanResult, frontier: Sequence[Sequence[float]] | None = None) -> dict:
+    out = {
         "status": res.status.value,
         "reason": res.reason.value,
         "algorithm": res.algorithm,
@@ -73,31 +95,60 @@ def result_json(res: PlanResult) -> dict:
         "horizon_limited": res.horizon_limited,
         "stats": res.stats.as_dict(),
     }
+    if frontier is not None:
+        out["frontier"] = [list(v) for v in frontier]
+    return out
+
+
+def solve(problem: MapfProblem, args: argparse.Namespace) -> tuple[PlanResult, dict]:
+    """Run ``args.algorithm``; returns the plan and the algorithm's extra JSON keys."""
+    from planner.lcbs import LcbsConfig
+
+    algo = args.algorithm
+    config = LcbsConfig(horizon=args.horizon)
+    budget = dict(time_limit=args.time_limit, max_expansions=args.max_expansions)
+    if algo == "lcbs":
+        return lcbs(problem, args.order, config=config, **budget), {}
+    if args.horizon is not None and algo != "scalarized":
+        raise UsageError(f"--horizon is not supported by {algo}")
+    if algo == "scalarized":
+        from planner.scalarized import scalarized_cbs
+
+        sr = scalarized_cbs(problem, args.order, m=args.scalar_m, config=config, **budget)
+        return sr.result, {"scalar_m": sr.m, "m_check": sr.check.value}
+    if algo == "mocbs":
+        from planner.mocbs import mocbs
+
+        mo = mocbs(problem, args.order, **budget)
+        return mo.result, {"frontier": mo.frontier, "frontier_complete": mo.complete}
+    from planner.bbmocbs import bbmocbs
+
+    k = 1 if algo == "bbmocbs-k" else int(algo.split("-", 1)[1])
+    if args.order is not None:
+        raise UsageError("bbmocbs-k takes no --order: it returns non-dominated plans")
+    bb = bbmocbs(problem, k, **budget)
+    return bb.result, {"frontier": bb.frontier}
 
 
 def run(args: argparse.Namespace) -> int:
-    from planner.lcbs import LcbsConfig
-
     costs = [c for c in (args.costs or "").split(",") if c]
     problem = load_problem(args.map, args.scen, args.agents, costs)
-    res = lcbs(
-        problem,
-        args.order,
-        time_limit=args.time_limit,
-        max_expansions=args.max_expansions,
-        config=LcbsConfig(horizon=args.horizon),
-    )
+    res, extra = solve(problem, args)
     if res.solved:
         bad = validate_plan(problem, res.paths, res.costs)
         if bad:  # never expected: the planner and the validator are independent
             print(f"mrcussp: error: plan failed validation: {bad[0].message}", file=sys.stderr)
             return 3
     if args.json:
-        print(json.dumps(result_json(res)))
+        out = result_json(res, extra.get("frontier"))
+        out.update({k: v for k, v in extra.items() if k != "frontier"})
+        print(json.dumps(out))
     else:
         names = problem.costs.names
         order = " > ".join(names[i] for i in res.order)
         print(f"status: {res.status.value} ({res.reason.value}); order: {order}")
+        if res.algorithm != "lcbs":
+            print(f"algorithm: {res.algorithm}")
         print(
             f"robots: {problem.num_agents}; seconds: {res.stats.seconds:.3f}; "
             f"CT nodes: {res.stats.ct_expanded}; low-level searches: {res.stats.low_level_searches}"
@@ -109,4 +160,8 @@ def run(args: argparse.Namespace) -> int:
                 print(f"  robot {i}: cost {list(c)}: {steps}")
         elif res.lower_bound is not None:
             print(f"best lower bound: {list(res.lower_bound)}")
+        if "frontier" in extra:
+            print("frontier: " + " ".join(str(list(v)) for v in extra["frontier"]))
+        if "m_check" in extra:
+            print(f"scalarisation: M = {extra['scalar_m']} ({extra['m_check']})")
     return 0 if res.solved else 1

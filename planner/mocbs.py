@@ -28,7 +28,8 @@ extension of dominance, so every solution found is Pareto-optimal and, when OPEN
 solution found is the lexicographic minimum under ``order``: ``result.paths``/``total``.
 The search is finite when every objective is strictly positive on every action and the
 instance is feasible; otherwise (zero-cost plateaus, infeasible instances) it may only
-stop at its budget: deadline or expansions, status ``timeout`` with the solutions found so
+stop at its budget: deadline or expansions (low-level expansions plus generated
+constraint-tree nodes), status ``timeout`` with the solutions found so
 far in ``frontier`` (each Pareto-optimal) and ``complete = False``.
 
 Example
@@ -374,6 +375,7 @@ class _Search:
 
     def push(self, open_: list[tuple[Vec, int, _Node]], node: _Node) -> None:
         self.stats["ct_generated"] += 1
+        self.budget.charge(1)  # a generated CT node counts as one expansion of the budget
         heapq.heappush(open_, (self.key(node.total), next(self.seq), node))
 
     def children(self, node: _Node, con: Constraint) -> Iterator[_Node]:
@@ -419,7 +421,6 @@ class _Search:
             return True
         open_: list[tuple[Vec, int, _Node]] = []
         for r in self.roots(sets):
-            self.budget.check()
             self.push(open_, r)
         while open_:
             _, _, node = heapq.heappop(open_)

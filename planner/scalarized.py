@@ -21,9 +21,11 @@ the lexicographic optimum is below ``M`` (then the scalar is a base-``M`` number
 digits are the components). The per-path sample does not bound joint sums of ``k`` robots,
 so ``M`` may be too small; the result says so:
 
-* :attr:`MCheck.TOO_SMALL`: some lower-priority component of the plan's joint total is
-  ``>= M`` (the scalar may have traded priority for volume), or, with ``certify=True``, the
-  plan's total differs from the LCBS optimum.
+* :attr:`MCheck.DIFFERS`: ``certify=True`` and the plan's total differs from the LCBS
+  optimum: ``M`` was too small, the lexicographic answer is another one.
+* :attr:`MCheck.TOO_SMALL`: (no certificate) some lower-priority component of the plan's
+  joint total is ``>= M``, so the scalar may have traded priority for volume; the plan is
+  not guaranteed lexicographically optimal.
 * :attr:`MCheck.CERTIFIED`: ``certify=True`` and the total equals the LCBS optimum.
 * :attr:`MCheck.PLAUSIBLE`: the plan's components are below ``M`` but nothing certifies the
   lexicographic optimum's are.
@@ -44,8 +46,9 @@ Example
 >>> r = scalarized_cbs(p, order=(1, 0), m=100, certify=True)
 >>> r.result.total, r.check.value
 ((7, 0), 'certified')
->>> scalarized_cbs(p, order=(1, 0), m=2).result.total   # M too small: time wins
-(3, 2)
+>>> r = scalarized_cbs(p, order=(1, 0), m=2, certify=True)   # M too small: time wins
+>>> r.result.total, r.check.value, r.certificate
+((3, 2), 'differs', (7, 0))
 """
 
 from __future__ import annotations
@@ -76,6 +79,7 @@ class MCheck(str, Enum):
     """Whether ``M`` was large enough for this instance (see the module docstring)."""
 
     CERTIFIED = "certified"
+    DIFFERS = "differs"
     PLAUSIBLE = "plausible"
     TOO_SMALL = "too-small"
     UNKNOWN = "unknown"  #: no plan to check (timeout or infeasible)
@@ -212,5 +216,5 @@ def scalarized_cbs(
             same = all(
                 abs(float(a) - float(b)) <= 1e-6 for a, b in zip(ref.total, total, strict=True)
             )
-            check = MCheck.CERTIFIED if same else MCheck.TOO_SMALL
+            check = MCheck.CERTIFIED if same else MCheck.DIFFERS
     return ScalarizedResult(plan, mm, check, certificate)

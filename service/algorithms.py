@@ -1,6 +1,16 @@
-"""The algorithm registry: which planner families ``/plan?algorithm=`` may name, and which run."""
+"""The algorithm registry: which planner families ``/plan?algorithm=`` may name, and which run.
+
+The stage-2 baselines (scalarised CBS, MO-CBS, BB-MO-CBS-k) exist in the planner
+(:mod:`planner.scalarized`, :mod:`planner.mocbs`, :mod:`planner.bbmocbs`) and
+:func:`run_baseline` runs them, but they stay ``available=False`` here until the solver
+worker (``service/worker.py``) dispatches to :func:`run_baseline`; until then ``/plan``
+answers "not available" for them, as before.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
 
 from schemas.plan import Algorithm, AlgorithmInfo
 
@@ -20,17 +30,20 @@ REGISTRY: dict[Algorithm, AlgorithmInfo] = {
         AlgorithmInfo(
             name=Algorithm.SCALARIZED,
             available=False,
-            description="CBS on a weighted sum of the objectives (baseline; not yet built)",
+            description="CBS on the scalarised objective C1*M^(n-1)+...+Cn (baseline; built in"
+            " planner.scalarized, not yet dispatched by the service)",
         ),
         AlgorithmInfo(
             name=Algorithm.MOCBS,
             available=False,
-            description="multi-objective CBS, Pareto front (baseline; not yet built)",
+            description="multi-objective CBS, Pareto front (baseline; built in planner.mocbs,"
+            " not yet dispatched by the service)",
         ),
         AlgorithmInfo(
             name=Algorithm.BBMOCBS_K,
             available=False,
-            description="BB-MO-CBS-k, k Pareto solutions (baseline; not yet built)",
+            description="BB-MO-CBS-k, k Pareto solutions (baseline; built in planner.bbmocbs,"
+            " not yet dispatched by the service)",
         ),
     )
 }
@@ -38,3 +51,34 @@ REGISTRY: dict[Algorithm, AlgorithmInfo] = {
 
 def available() -> list[str]:
     return [a.value for a, info in REGISTRY.items() if info.available]
+
+
+def run_baseline(
+    problem: Any,
+    family: Algorithm,
+    k: int | None,
+    order: Sequence[int] | None,
+    time_limit: float,
+    max_expansions: int | None,
+) -> tuple[Any, dict[str, Any]]:
+    """Run one baseline: ``(PlanResult, extra JSON keys)`` (``frontier`` for MO-CBS/BB-MO-CBS).
+
+    The keys match ``mrcussp plan --json`` for the same algorithm.
+    """
+    if family is Algorithm.SCALARIZED:
+        from planner.scalarized import scalarized_cbs
+
+        sr = scalarized_cbs(problem, order, time_limit=time_limit, max_expansions=max_expansions)
+        return sr.result, {"scalar_m": sr.m, "m_check": sr.check.value}
+    if family is Algorithm.MOCBS:
+        from planner.mocbs import mocbs
+
+        mo = mocbs(problem, order, time_limit=time_limit, max_expansions=max_expansions)
+        frontier = [list(v) for v in mo.frontier]
+        return mo.result, {"frontier": frontier, "frontier_complete": mo.complete}
+    if family is Algorithm.BBMOCBS_K:
+        from planner.bbmocbs import bbmocbs
+
+        bb = bbmocbs(problem, k or 1, time_limit=time_limit, max_expansions=max_expansions)
+        return bb.result, {"frontier": [list(v) for v in bb.frontier]}
+    raise ValueError(f"{family.value} is not a baseline")
