@@ -19,6 +19,13 @@ from schemas.domain import DomainDetail, DomainSummary
 from schemas.health import HealthResponse, ReadyResponse
 from schemas.infer import InferRequest, InferResponse
 from schemas.messages import BeliefUpdate, Heartbeat, Observation, PlanAssignment, Pose
+from schemas.missions import (
+    AgentStatus,
+    MissionInfo,
+    MissionRequest,
+    MissionStatusMessage,
+    SenseRequest,
+)
 from schemas.plan import AlgorithmInfo, PlanRequest, PlanResponse
 from schemas.problem import ProblemSpec
 from schemas.validate import ValidateRequest, ValidateResponse
@@ -44,6 +51,11 @@ MODELS: dict[str, type[BaseModel]] = {
         BeliefUpdate,
         PlanAssignment,
         Heartbeat,
+        AgentStatus,
+        SenseRequest,
+        MissionStatusMessage,
+        MissionRequest,
+        MissionInfo,
     )
 }
 

@@ -95,7 +95,8 @@ def test_timeout_is_reported_not_hung():
     assert r.returncode == 1
 
 
-def test_demo_runs():
-    r = mrcussp("demo", "--robots", "4")
-    assert r.returncode == 0, r.stderr
+def test_demo_runs_the_live_mission_end_to_end(tmp_path):
+    r = mrcussp("demo", "--out", str(tmp_path), "--timeout", "150", timeout=240)
+    assert r.returncode == 0, r.stderr[-2000:]
     assert "validator: ok" in r.stdout
+    assert list(tmp_path.glob("*.replay.json")) and list(tmp_path.glob("*.png"))

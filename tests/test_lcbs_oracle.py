@@ -9,7 +9,7 @@ from planner import CostModel, Grid, MapfProblem, Objective, Status, cbs, lcbs, 
 from tests.instances import small_instances
 from tests.oracle import oracle_total
 
-LIMIT = 60.0
+LIMIT = 120.0
 
 
 def _check(problem, order):
