@@ -34,3 +34,9 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+
+# The paper's experiments (issue #4): bench/results/paper_*, docs/figures/*.png, docs/results.md.
+# Small default budgets; paper-scale: BENCH_PAPER_ARGS="--budgets 120 60 30 10 5 1 --seeds 10"
+.PHONY: bench-paper
+bench-paper: $(STAMP)
+	$(BIN)/python -m bench.paper_experiments $(BENCH_PAPER_ARGS)
