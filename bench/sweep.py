@@ -155,3 +155,9 @@ def run_sweep(
                     still.append((run, proc, conn, t0))
             active = still
     return done
+
+
+def selftest_sleep(seconds: float, value: int = 0) -> dict[str, Any]:
+    """A run for the sweep's own tests: sleep, then return ``value``."""
+    time.sleep(seconds)
+    return {"value": value}
