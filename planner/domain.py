@@ -21,7 +21,7 @@ The true context is not part of a domain: it is a parameter of a run.
 
 File format (documented in ``docs/domain-format.md``)::
 
-    {"format": "mrcussp-domain", "version": 1, "name": ..., "map": "x.map",
+    {"format": "mrcussp-domain", "version": 1, "name": ..., "map": "x.map" | {"rows": [...]},
      "objectives": [{"name": ..., "file": "x.cost" | "values": [[...]], "wait_cost": null}],
      "contexts": [{"name": ..., "order": [objective names], "prior": 1.0}],
      "landmarks": [{"name": ..., "cell": [x, y], "configuration": "chain",
@@ -269,8 +269,38 @@ def _xy_list(v: Any, where: str) -> tuple[XY, ...]:
     return tuple(_xy(a, f"{where}[{i}]") for i, a in enumerate(v))
 
 
-def parse_domain(obj: Any, base_dir: str | Path = ".") -> Domain:
-    """Build a :class:`Domain` from the decoded JSON ``obj``; files relative to ``base_dir``."""
+def _parse_map(ref: Any, base: Path, allow_files: bool) -> Grid:
+    """``"map"``: a MovingAI file name, or inline ``{"rows": ["..@", "..."]}``."""
+    if isinstance(ref, str):
+        if not allow_files:
+            raise InvalidProblem(
+                "domain file: 'map' must be inline ({\"rows\": [...]}) in an inline domain;"
+                " file names are not allowed"
+            )
+        return load_map(base / ref)
+    if not isinstance(ref, Mapping):
+        raise InvalidProblem("domain file: 'map' must be a file name or {\"rows\": [...]}")
+    extra = sorted(set(ref) - {"rows"})
+    if extra:
+        raise InvalidProblem(f"map: unknown keys {extra}; an inline map has only 'rows'")
+    rows = _get(ref, "rows", "map")
+    if not isinstance(rows, list) or not rows or not all(isinstance(r, str) for r in rows):
+        raise InvalidProblem("map.rows: expected a non-empty list of strings (MovingAI rows)")
+    if not rows[0]:
+        raise InvalidProblem("map.rows: rows must not be empty")
+    try:
+        return Grid.from_strings(rows)
+    except InvalidProblem as exc:
+        raise InvalidProblem(f"map.rows: {exc}") from None
+
+
+def parse_domain(obj: Any, base_dir: str | Path = ".", allow_files: bool = True) -> Domain:
+    """Build a :class:`Domain` from the decoded JSON ``obj``; files relative to ``base_dir``.
+
+    With ``allow_files=False`` (domains received over a network) the domain must be fully
+    inline: an inline ``map`` (``{"rows": [...]}``) and objectives with ``values``; any file
+    reference raises :class:`InvalidProblem`.
+    """
     base = Path(base_dir)
     if not isinstance(obj, Mapping):
         raise InvalidProblem("domain file: expected a JSON object")
@@ -281,10 +311,7 @@ def parse_domain(obj: Any, base_dir: str | Path = ".") -> Domain:
             f"domain file: unsupported version {obj.get('version')!r} (this reader: {VERSION})"
         )
     name = str(obj.get("name", "domain"))
-    map_ref = _get(obj, "map", "domain file")
-    if not isinstance(map_ref, str):
-        raise InvalidProblem("domain file: 'map' must be a file name")
-    grid = load_map(base / map_ref)
+    grid = _parse_map(_get(obj, "map", "domain file"), base, allow_files)
     objs = []
     raw_objs = _get(obj, "objectives", "domain file")
     if not isinstance(raw_objs, list) or not raw_objs:
@@ -293,6 +320,10 @@ def parse_domain(obj: Any, base_dir: str | Path = ".") -> Domain:
         where = f"objectives[{i}]"
         oname = _get(o, "name", where)
         if "file" in o:
+            if not allow_files:
+                raise InvalidProblem(
+                    f"{where}: 'file' is not allowed in an inline domain; give 'values'"
+                )
             layer = load_cost(base / str(o["file"]), grid)
         elif "values" in o:
             try:
@@ -302,6 +333,8 @@ def parse_domain(obj: Any, base_dir: str | Path = ".") -> Domain:
         else:
             raise InvalidProblem(f"{where}: needs 'file' or 'values'")
         wc = o.get("wait_cost")
+        if wc is not None and (isinstance(wc, bool) or not isinstance(wc, (int, float))):
+            raise InvalidProblem(f"{where}: 'wait_cost' must be a number or null")
         objs.append(Objective(str(oname), layer, None if wc is None else float(wc)))
     costs = CostModel(grid, tuple(objs))
     contexts = []

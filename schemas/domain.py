@@ -1,21 +1,53 @@
-"""Built-in domains over HTTP (``GET /domains``, ``GET /domains/{name}``) and a domain
-reference a ``/plan`` may give instead of an inline problem."""
+"""Built-in domains over HTTP (``GET /domains``, ``GET /domains/{name}``) and the domain a
+``/plan`` or ``/infer`` may give: a built-in one by name or a whole one inline."""
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field
+from pydantic import ConfigDict, Field, model_validator
 
 from schemas.common import XY, Model, Name, SchemaVersion
 from schemas.problem import MAX_ROBOTS, ContextSpec, ObjectiveSpec
 
 
 class DomainRef(Model):
-    """A built-in domain by name, with its first ``robots`` robots (default: all)."""
+    """A domain, with its first ``robots`` robots (default: all): a built-in one by
+    ``name``, or a whole one ``inline`` (exactly one of the two)."""
 
-    name: Name
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {"name": "salp-hardware", "robots": 3},
+                {
+                    "inline": {
+                        "format": "mrcussp-domain",
+                        "version": 1,
+                        "map": {"rows": ["....", "...."]},
+                        "objectives": [{"name": "time", "values": [[1] * 4, [1] * 4]}],
+                        "contexts": [{"name": "c", "order": ["time"]}],
+                        "robots": {"starts": [[0, 0]], "goals": [[3, 1]]},
+                    }
+                },
+            ]
+        },
+    )
+
+    name: Name | None = Field(default=None, description="a built-in domain (GET /domains)")
+    inline: dict[str, Any] | None = Field(
+        default=None,
+        description="a domain in the mrcussp-domain JSON format (docs/domain-format.md),"
+        ' fully inline: "map" is {"rows": [...]} and every objective has "values";'
+        " file references are refused",
+    )
     robots: Annotated[int, Field(ge=1, le=MAX_ROBOTS)] | None = None
+
+    @model_validator(mode="after")
+    def _one_domain(self) -> DomainRef:
+        if (self.name is None) == (self.inline is None):
+            raise ValueError("give exactly one of 'name' (built-in) and 'inline' (a domain)")
+        return self
 
 
 class LandmarkModel(Model):

@@ -18,11 +18,12 @@ from typing import Any
 import numpy as np
 
 from planner import CostModel, Grid, MapfProblem, Objective, PlanResult
-from planner.domain import Domain
+from planner.domain import Domain, parse_domain
+from planner.errors import InvalidProblem
 from planner.grid import BLOCKED_CHARS, PASSABLE_CHARS
 from planner.validate import Violation
 from schemas.common import ErrorDetail
-from schemas.domain import DomainDetail, DomainSummary, LandmarkModel
+from schemas.domain import DomainDetail, DomainRef, DomainSummary, LandmarkModel
 from schemas.plan import PlanResponse
 from schemas.problem import ContextSpec, ObjectiveSpec, ProblemSpec
 from schemas.validate import ValidateResponse, ViolationModel
@@ -321,3 +322,53 @@ def domain_detail(domain: Domain, layers: bool = False) -> DomainDetail:
         goals=list(domain.goals),
         slip=domain.slip,
     )
+
+
+def inline_domain(
+    obj: Any, limits: Limits, where: str = "body.domain.inline"
+) -> tuple[Domain | None, list[ErrorDetail]]:
+    """Parse an inline domain (no file references) under the server's size limits.
+
+    :func:`planner.domain.parse_domain` is the one source of truth for the format; its
+    :class:`InvalidProblem` messages (naming the entry) become the reason.
+    """
+    m = obj.get("map") if isinstance(obj, dict) else None
+    rows = m.get("rows") if isinstance(m, dict) else None
+    if isinstance(rows, list) and rows and isinstance(rows[0], str):
+        h, w = len(rows), len(rows[0])
+        if w > limits.max_side or h > limits.max_side or w * h > limits.max_cells:
+            reason = (
+                f"map.rows: grid too large: {w}x{h} = {w * h} cells; this server accepts"
+                f" at most {limits.max_cells} cells and {limits.max_side} per side"
+            )
+            return None, [ErrorDetail(field=f"{where}.map.rows", reason=reason)]
+    try:
+        dom = parse_domain(obj, allow_files=False)
+    except InvalidProblem as exc:
+        return None, [ErrorDetail(field=where, reason=str(exc))]
+    except (TypeError, ValueError, AttributeError) as exc:  # a shape the reader did not expect
+        return None, [ErrorDetail(field=where, reason=f"malformed domain: {exc}")]
+    if dom.max_robots > limits.max_robots:
+        reason = f"{dom.max_robots} robots; this server accepts at most {limits.max_robots}"
+        return None, [ErrorDetail(field=f"{where}.robots.starts", reason=reason)]
+    if len(dom.costs.names) > limits.max_objectives:
+        reason = (
+            f"{len(dom.costs.names)} objectives; this server accepts at most"
+            f" {limits.max_objectives}"
+        )
+        return None, [ErrorDetail(field=f"{where}.objectives", reason=reason)]
+    return dom, []
+
+
+def resolve_domain_ref(
+    ref: DomainRef, builtins: dict[str, Domain], limits: Limits, where: str = "body.domain"
+) -> tuple[Domain | None, list[ErrorDetail]]:
+    """The planner domain ``ref`` names (built-in) or carries (inline)."""
+    if ref.inline is not None:
+        return inline_domain(ref.inline, limits, f"{where}.inline")
+    dom = builtins.get(ref.name or "")
+    if dom is None:
+        have = ", ".join(builtins) or "none"
+        reason = f"unknown built-in domain {ref.name!r}; have {have}"
+        return None, [ErrorDetail(field=f"{where}.name", reason=reason)]
+    return dom, []

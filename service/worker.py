@@ -83,7 +83,7 @@ def _domain(name: str) -> Any:
 
 
 def infer(
-    name: str,
+    domain: str | dict[str, Any],
     algorithm: str,
     positions: list[tuple[int, int]],
     belief: dict[str, float] | None,
@@ -91,7 +91,10 @@ def infer(
     simulate: dict[str, Any] | None,
     time_limit: float,
 ) -> dict[str, Any]:
-    """One stage-1 round from the given state, or (``simulate``) a whole inference run."""
+    """One stage-1 round from the given state, or (``simulate``) a whole inference run.
+
+    ``domain`` is a built-in name or an inline domain object (``mrcussp-domain`` JSON).
+    """
     from planner.belief import Belief, entropy, observe, update
     from planner.costs import CostModel
     from planner.executor import InferenceState, Limits, plan_moves, run_inference
@@ -99,7 +102,12 @@ def infer(
     from planner.result import Status
 
     t0 = time.perf_counter()
-    dom = _domain(name)
+    if isinstance(domain, str):
+        dom = _domain(domain)
+    else:  # an inline domain, already checked by the service
+        from planner.domain import parse_domain
+
+        dom = parse_domain(domain, allow_files=False)
     starts = tuple((int(x), int(y)) for x, y in positions)
     policy = make_policy(algorithm, dom, len(starts))
 

@@ -1,4 +1,5 @@
-"""``POST /infer``: stage-1 inference (CIMOP or a baseline) for a built-in domain."""
+"""``POST /infer``: stage-1 inference (CIMOP or a baseline) for a built-in or inline
+domain."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ from fastapi import APIRouter
 
 from schemas.common import ErrorDetail
 from schemas.infer import InferRequest, InferResponse
+from schemas.mapping import resolve_domain_ref
 from service import worker
 from service.deps import DomainsDep, PoolDep, SettingsDep
 from service.errors import invalid
@@ -25,18 +27,9 @@ async def infer(
     positions and observed landmarks. With ``simulate`` the whole inference runs offline
     against the given true context and the answer is its trace."""
     ref = body.domain
-    dom = store.domains.get(ref.name)
+    dom, issues = resolve_domain_ref(ref, store.domains, settings.limits)
     if dom is None:
-        have = ", ".join(store.names()) or "none"
-        raise invalid(
-            [
-                ErrorDetail(
-                    field="body.domain.name",
-                    reason=f"unknown built-in domain {ref.name!r}; have {have}",
-                )
-            ]
-        )
-    issues: list[ErrorDetail] = []
+        raise invalid(issues)
     contexts = list(dom.context_names)
     if body.positions is not None:
         positions = [tuple(p) for p in body.positions]
@@ -136,7 +129,7 @@ async def infer(
             pool,
             settings,
             worker.infer,
-            ref.name,
+            ref.name if ref.inline is None else ref.inline,
             body.algorithm,
             positions,
             body.belief,

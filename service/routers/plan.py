@@ -9,7 +9,14 @@ from fastapi import APIRouter, Query
 
 from planner.errors import InvalidProblem
 from schemas.common import ErrorDetail, ErrorResponse
-from schemas.mapping import check_problem, plan_response_from_json, resolve_order, with_robots
+from schemas.mapping import (
+    check_problem,
+    domain_problem,
+    inline_domain,
+    plan_response_from_json,
+    resolve_order,
+    with_robots,
+)
 from schemas.plan import (
     ALGORITHM_PATTERN,
     AlgorithmInfo,
@@ -88,7 +95,7 @@ async def plan(
                 )
             ]
         )
-    problem = _problem(body, store)
+    problem = _problem(body, store, settings)
     issues = check_problem(problem, settings.limits)
     if issues:
         raise invalid(issues)
@@ -118,12 +125,21 @@ async def plan(
     return plan_response_from_json(out, budget, body.context)
 
 
-def _problem(body: PlanRequest, store: DomainStore) -> ProblemSpec:
-    """The inline problem, or the built-in domain's with its first ``robots`` robots."""
+def _problem(body: PlanRequest, store: DomainStore, settings: Settings) -> ProblemSpec:
+    """The inline problem, or the (built-in or inline) domain's with its first ``robots``
+    robots."""
     if body.problem is not None:
         return body.problem
     assert body.domain is not None  # the model guarantees one of the two
-    base = store.problems.get(body.domain.name)
+    if body.domain.inline is not None:
+        dom, issues = inline_domain(body.domain.inline, settings.limits)
+        if dom is None:
+            raise invalid(issues)
+        spec, issues = with_robots(domain_problem(dom), body.domain.robots)
+        if issues:
+            raise invalid(issues)
+        return spec
+    base = store.problems.get(body.domain.name or "")
     if base is None:
         have = ", ".join(store.names()) or "none"
         raise invalid(
