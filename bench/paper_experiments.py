@@ -436,8 +436,11 @@ def exp_success(args: argparse.Namespace, sweep: dict[str, Any]) -> dict[str, An
             table[a][f"{b:g}"] = 100.0 * wins / n_inst
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 3.6))
+    styles = {"lcbs": ("o", "-", 9), "bbmocbs-1": ("s", "-", 6), "mocbs": ("^", "-", 6)}
     for a in STAGE2:
-        ax.plot(budgets, [table[a][f"{b:g}"] for b in budgets], marker="o", label=a)
+        mk, ls, size = styles.get(a, ("x", "--", 7))
+        ys = [table[a][f"{b:g}"] for b in budgets]
+        ax.plot(budgets, ys, marker=mk, linestyle=ls, markersize=size, label=a)
     ax.set_xscale("log")
     ax.set_xlabel("planning-time budget (s)")
     ax.set_ylabel("success rate (%)")
@@ -597,7 +600,10 @@ def write_results_md(summary: dict[str, Any], command: str) -> None:
             "",
             f"{x['instances']} instances (5 per domain, 5 robots, 3 objectives);"
             f" {x['certified']} certified by LCBS at the largest budget. Success = the plan's"
-            " total equals the lexicographic optimum under the instance's context order.",
+            " total equals the lexicographic optimum under the instance's context order."
+            " Each method ran once per instance with the largest budget (killed 5 s past it);"
+            " it counts as a success at budget B when it returned the optimum within B seconds"
+            " (the planners are deterministic). Times are wall-clock on a shared machine.",
             "",
             "| method | " + " | ".join(f"{b:g} s" for b in x["budgets"]) + " |",
             "|---|" + "---|" * len(x["budgets"]),
@@ -730,18 +736,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--executor", choices=["local", "ray"], default="local")
     ap.add_argument("--fresh", action="store_true", help="ignore earlier results (no resume)")
     ap.add_argument("--no-docs", action="store_true", help="do not rewrite docs/results.md")
+    ap.add_argument(
+        "--docs-only",
+        action="store_true",
+        help="only rewrite docs/results.md from bench/results/paper_summary.json",
+    )
     args = ap.parse_args(argv)
     if args.executor == "ray":
         print("paper_experiments: --executor ray is not implemented", file=sys.stderr)
         return 2
     RESULTS.mkdir(parents=True, exist_ok=True)
     FIGURES.mkdir(parents=True, exist_ok=True)
+    summary_path = RESULTS / "paper_summary.json"
+    if args.docs_only:
+        old = json.loads(summary_path.read_text())
+        write_results_md(old, old.get("command", "(unknown)"))
+        return 0
     chosen = args.only or list(EXPERIMENTS)
     if args.fresh:
         for f in RESULTS.glob("paper_*.jsonl"):
             f.unlink()
     sweep = {"workers": args.workers, "executor": args.executor}
-    summary_path = RESULTS / "paper_summary.json"
     summary: dict[str, Any] = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     for name in chosen:
         t0 = time.monotonic()
@@ -753,12 +768,13 @@ def main(argv: list[str] | None = None) -> int:
         else:
             summary[name] = res
         print(f"== {name}: {time.monotonic() - t0:.1f}s", file=sys.stderr, flush=True)
-    settings = {k: v for k, v in vars(args).items() if k not in ("fresh", "no_docs", "only")}
-    summary["settings"] = settings
+    skip = ("fresh", "no_docs", "only", "docs_only")
+    summary["settings"] = {k: v for k, v in vars(args).items() if k not in skip}
+    cmd = " ".join([".venv/bin/python -m bench.paper_experiments", *(argv or sys.argv[1:])])
+    summary["command"] = cmd.strip()
     summary_path.write_text(json.dumps(summary, indent=1))
     if not args.no_docs:
-        cmd = " ".join([".venv/bin/python -m bench.paper_experiments", *(argv or sys.argv[1:])])
-        write_results_md(summary, cmd.strip())
+        write_results_md(summary, summary["command"])
     return 0
 
 
