@@ -36,7 +36,11 @@ def _at_goals(info: dict) -> list[str]:
 
 @pytest.mark.parametrize(
     ("domain", "ctx"),
-    [("salp-hardware", "coral-sensitive"), ("warehouse", "congested")],
+    [
+        ("salp-hardware", "coral-sensitive"),
+        ("warehouse", "congested"),
+        ("forestfire", "dense-smoke"),
+    ],
 )
 def test_five_robot_mission_infers_the_context_and_reaches_every_goal(tmp_path, domain, ctx):
     fleet = Fleet(tmp_path)
