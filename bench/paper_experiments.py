@@ -618,6 +618,13 @@ def write_results_md(summary: dict[str, Any], command: str) -> None:
             f" MO-CBS completed its frontier on {x['mocbs_complete']} of {x['instances']}"
             f" instances; MO-CBS lex-minimum vs LCBS mismatches: {x['mocbs_lcbs_mismatches']}"
             f"; scalarised CBS M checks: {x['scalarized_m_checks']}.",
+            "- BB-MO-CBS-1 has no preference order: its one plan is Pareto-optimal and minimal in"
+            " objective *index* order, so it fails wherever the context's order puts another"
+            " objective first (by design, as in the paper). Scalarised CBS takes M from 50"
+            " sampled single-robot paths; `too-small` counts runs whose joint lower-priority"
+            " sums reached M (no lexicographic guarantee), yet its total may still be optimal."
+            " MO-CBS needs the whole frontier; on zero-cost plateaus (the domains' 0/1 layers)"
+            " its constraint tree can be infinite, so it can only stop at the budget.",
             "- **paper's claim**: LCBS 100 % success down to 5 s (ours, the issue's target: 100 %"
             " at 1 s).",
             "",
