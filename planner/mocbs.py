@@ -294,38 +294,58 @@ def first_conflict(
     one parked at its goal (target conflict) splits into "the parked robot arrives later"
     (LENGTH) and "the other robot never is there from then on" (RANGE), as in LCBS.
     """
+    return scan_conflicts(paths, goals, size)[0]
+
+
+def scan_conflicts(
+    paths: Sequence[Sequence[int]], goals: Sequence[int], size: int
+) -> tuple[tuple[Constraint, Constraint] | None, int]:
+    """The split of the earliest conflict (see :func:`first_conflict`) and the conflict count.
+
+    Linear in ``horizon * agents``: occupancy and moves per time step go into dicts.
+    """
+    del size  # cells are compared directly
     k = len(paths)
     horizon = max(len(p) for p in paths)
     ends = [len(p) - 1 for p in paths]
-
-    def at(i: int, t: int) -> int:
-        p = paths[i]
-        return p[t] if t < len(p) else p[-1]
-
     owner = {g: i for i, g in enumerate(goals)}
+    first: tuple[int, tuple[Constraint, Constraint]] | None = None
+    count = 0
     for t in range(horizon):
         seen: dict[int, int] = {}
+        moves: dict[tuple[int, int], int] = {}
         for i in range(k):
-            v = at(i, t)
+            p = paths[i]
+            v = p[t] if t < len(p) else p[-1]
             j = seen.get(v)
             if j is None:
                 seen[v] = i
-                continue
-            a = owner.get(v)
-            if a is not None and a in (i, j) and t >= ends[a]:
-                b = j if a == i else i
-                return Constraint(Kind.LENGTH, a, t), Constraint(Kind.RANGE, b, t, v)
-            return Constraint(Kind.VERTEX, j, t, v), Constraint(Kind.VERTEX, i, t, v)
-        if t + 1 < horizon:
-            for i in range(k):
-                for j in range(i + 1, k):
-                    u, v = at(i, t), at(i, t + 1)
-                    if u != v and at(j, t) == v and at(j, t + 1) == u:
-                        return (
-                            Constraint(Kind.EDGE, i, t, v, u),
-                            Constraint(Kind.EDGE, j, t, u, v),
-                        )
-    return None
+            else:
+                count += 1
+                if first is None:
+                    a = owner.get(v)
+                    if a is not None and a in (i, j) and t >= ends[a]:
+                        b = j if a == i else i
+                        split = (Constraint(Kind.LENGTH, a, t), Constraint(Kind.RANGE, b, t, v))
+                    else:
+                        split = (Constraint(Kind.VERTEX, j, t, v), Constraint(Kind.VERTEX, i, t, v))
+                    first = (t, split)
+            if t + 1 < len(p):
+                u = p[t + 1]
+                if u != v:
+                    other = moves.get((u, v))
+                    if other is not None:
+                        count += 1
+                        if first is None:
+                            first = (
+                                t,
+                                (
+                                    Constraint(Kind.EDGE, other, t, v, u),
+                                    Constraint(Kind.EDGE, i, t, u, v),
+                                ),
+                            )
+                    moves[(v, u)] = i
+    return (None if first is None else first[1]), count
 
 
 class _Search:
@@ -373,10 +393,13 @@ class _Search:
     def filtered(self, vec: Vec) -> bool:
         return any(weakly_dominates(s.total, vec) for s in self.sols)
 
-    def push(self, open_: list[tuple[Vec, int, _Node]], node: _Node) -> None:
+    def push(self, open_: list[tuple[Vec, int, int, _Node]], node: _Node) -> None:
+        """OPEN order: lexicographic vector, then fewest conflicts (still a linear
+        extension of dominance, so every guarantee holds), then FIFO."""
         self.stats["ct_generated"] += 1
         self.budget.charge(1)  # a generated CT node counts as one expansion of the budget
-        heapq.heappush(open_, (self.key(node.total), next(self.seq), node))
+        _, conflicts = scan_conflicts(node.paths, self.goals, self.size)
+        heapq.heappush(open_, (self.key(node.total), conflicts, next(self.seq), node))
 
     def children(self, node: _Node, con: Constraint) -> Iterator[_Node]:
         a = con.agent
@@ -419,11 +442,11 @@ class _Search:
         sets = [self.pareto(i, ()) for i in range(self.k)]
         if any(not s for s in sets):
             return True
-        open_: list[tuple[Vec, int, _Node]] = []
+        open_: list[tuple[Vec, int, int, _Node]] = []
         for r in self.roots(sets):
             self.push(open_, r)
         while open_:
-            _, _, node = heapq.heappop(open_)
+            _, _, _, node = heapq.heappop(open_)
             self.stats["ct_expanded"] += 1
             self.budget.check()
             if self.filtered(node.total):
