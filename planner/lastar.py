@@ -38,6 +38,7 @@ Example
 from __future__ import annotations
 
 import heapq
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from planner.budget import Budget
@@ -84,7 +85,7 @@ class LowLevelEnv:
         """Exact packed cost-to-go to ``goal`` from every cell (``None``: unreachable)."""
         h = self._h.get(goal)
         if h is None:
-            h = _backward_dijkstra(self.grid.neighbors, self.packing.move, goal)
+            h = backward_dijkstra(self.grid.neighbors, self.packing.move, goal)
             self._h[goal] = h
         return h
 
@@ -93,9 +94,10 @@ class LowLevelEnv:
         return self.heuristic(b)[a]
 
 
-def _backward_dijkstra(
-    nbrs: tuple[tuple[int, ...], ...], move: tuple[int, ...], goal: int
+def backward_dijkstra(
+    nbrs: tuple[tuple[int, ...], ...], move: Sequence[int], goal: int
 ) -> list[int | None]:
+    """Cost-to-go to ``goal`` from every cell when entering cell ``u`` costs ``move[u]``."""
     dist: list[int | None] = [None] * len(nbrs)
     dist[goal] = 0
     heap = [(0, goal)]

@@ -59,7 +59,7 @@ from planner.budget import Budget, BudgetExceeded
 from planner.constraints import AgentConstraints, Constraint, Kind
 from planner.costs import CostModel, LexOrder, Number
 from planner.grid import XY
-from planner.lastar import CHECK_EVERY
+from planner.lastar import CHECK_EVERY, backward_dijkstra
 from planner.problem import MapfProblem
 from planner.result import PlanResult, SearchStats, Status, StopReason
 
@@ -130,32 +130,13 @@ class MoEnv:
         h = self._h.get(goal)
         if h is None:
             cm = self.costs
-            per = [_backward(cm.grid.neighbors, cm.move[i], goal) for i in range(cm.n)]
+            per = [backward_dijkstra(cm.grid.neighbors, cm.move[i], goal) for i in range(cm.n)]
             h = [
                 None if per[0][c] is None else tuple(int(p[c]) for p in per)  # type: ignore[arg-type]
                 for c in range(cm.grid.size)
             ]
             self._h[goal] = h
         return h
-
-
-def _backward(
-    nbrs: tuple[tuple[int, ...], ...], move: Sequence[int], goal: int
-) -> list[int | None]:
-    dist: list[int | None] = [None] * len(nbrs)
-    dist[goal] = 0
-    heap = [(0, goal)]
-    while heap:
-        d, u = heapq.heappop(heap)
-        if d != dist[u]:
-            continue
-        nd = d + move[u]
-        for p in nbrs[u]:
-            old = dist[p]
-            if old is None or nd < old:
-                dist[p] = nd
-                heapq.heappush(heap, (nd, p))
-    return dist
 
 
 class _Label:
