@@ -134,3 +134,13 @@ class PlanResponse(Model):
     horizon_limited: bool
     time_limit: float = Field(description="the budget the solve ran under, in seconds")
     stats: StatsModel
+    frontier: list[list[Number]] | None = Field(
+        default=None, description="mocbs, bbmocbs-k: the Pareto-optimal total vectors found"
+    )
+    frontier_complete: bool | None = Field(
+        default=None, description="mocbs: whether the frontier is complete"
+    )
+    scalar_m: float | None = Field(default=None, description="scalarized: the weight base M")
+    m_check: str | None = Field(
+        default=None, description="scalarized: certified, differs, too-small or plausible"
+    )

@@ -1,10 +1,8 @@
 """The algorithm registry: which planner families ``/plan?algorithm=`` may name, and which run.
 
-The stage-2 baselines (scalarised CBS, MO-CBS, BB-MO-CBS-k) exist in the planner
-(:mod:`planner.scalarized`, :mod:`planner.mocbs`, :mod:`planner.bbmocbs`) and
-:func:`run_baseline` runs them, but they stay ``available=False`` here until the solver
-worker (``service/worker.py``) dispatches to :func:`run_baseline`; until then ``/plan``
-answers "not available" for them, as before.
+The stage-2 baselines (scalarised CBS, MO-CBS, BB-MO-CBS-k) live in the planner
+(:mod:`planner.scalarized`, :mod:`planner.mocbs`, :mod:`planner.bbmocbs`); the solver
+worker (``service/worker.py``) runs them through :func:`run_baseline`.
 """
 
 from __future__ import annotations
@@ -29,21 +27,18 @@ REGISTRY: dict[Algorithm, AlgorithmInfo] = {
         ),
         AlgorithmInfo(
             name=Algorithm.SCALARIZED,
-            available=False,
-            description="CBS on the scalarised objective C1*M^(n-1)+...+Cn (baseline; built in"
-            " planner.scalarized, not yet dispatched by the service)",
+            available=True,
+            description="CBS on the scalarised objective C1*M^(n-1)+...+Cn (baseline)",
         ),
         AlgorithmInfo(
             name=Algorithm.MOCBS,
-            available=False,
-            description="multi-objective CBS, Pareto front (baseline; built in planner.mocbs,"
-            " not yet dispatched by the service)",
+            available=True,
+            description="multi-objective CBS, Pareto front (baseline)",
         ),
         AlgorithmInfo(
             name=Algorithm.BBMOCBS_K,
-            available=False,
-            description="BB-MO-CBS-k, k Pareto solutions (baseline; built in planner.bbmocbs,"
-            " not yet dispatched by the service)",
+            available=True,
+            description="BB-MO-CBS-k, k Pareto solutions (baseline)",
         ),
     )
 }

@@ -41,24 +41,32 @@ def solve(
     """Run one planner; the result is ``mrcussp plan --json``'s object."""
     from planner import cbs, lcbs, validate_plan
     from planner.lcbs import LcbsConfig
+    from schemas.plan import parse_algorithm
+    from service.algorithms import run_baseline
 
     problem = to_problem(spec)
     config = LcbsConfig(horizon=horizon)
+    family, k = parse_algorithm(algorithm)
+    extra: dict[str, Any] = {}
     if algorithm == "lcbs":
         res = lcbs(
             problem, order, time_limit=time_limit, max_expansions=max_expansions, config=config
         )
     elif algorithm == "cbs":
         res = cbs(problem, time_limit=time_limit, max_expansions=max_expansions, config=config)
-    else:  # the service only dispatches available algorithms
-        raise ValueError(f"algorithm {algorithm!r} is not available")
+    else:
+        res, extra = run_baseline(problem, family, k, order, time_limit, max_expansions)
     if res.solved:
         # cbs optimises the first objective alone: its cost vectors are not the problem's
-        claimed = res.costs if algorithm == "lcbs" else None
+        claimed = None if algorithm == "cbs" else res.costs
         bad = validate_plan(problem, res.paths, claimed)
         if bad:  # never expected: planner and validator are independent
             raise RuntimeError(f"plan failed validation: {bad[0].message}")
-    return result_json(res)
+    out = result_json(res)
+    out.update(
+        {key: [list(v) for v in val] if key == "frontier" else val for key, val in extra.items()}
+    )
+    return out
 
 
 def validate(

@@ -110,7 +110,7 @@ async def plan(
             settings,
             worker.solve,
             problem,
-            family.value,
+            algorithm,
             order,
             budget,
             body.max_expansions,

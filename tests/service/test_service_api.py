@@ -223,18 +223,27 @@ def test_plan_malformed_json(api: InProcess, raw: bytes) -> None:
     assert_schema("ErrorResponse", r.json())
 
 
-@pytest.mark.parametrize(
-    "name,words",
-    [
-        ("mocbs", "not available"),
-        ("scalarized", "not available"),
-        ("bbmocbs-3", "not available"),
-        ("dijkstra", "should match pattern"),
-    ],
-)
+@pytest.mark.parametrize("name,words", [("dijkstra", "should match pattern")])
 def test_plan_algorithm_names(api: InProcess, name: str, words: str) -> None:
     r, body = plan(api, REEF, f"?algorithm={name}")
     assert_422(r, body, "query.algorithm", words)
+
+
+@pytest.mark.parametrize("name", ["mocbs", "scalarized", "bbmocbs-1"])
+def test_plan_runs_the_baselines(api: InProcess, name: str) -> None:
+    r, body = plan(api, REEF, f"?algorithm={name}")
+    assert r.status_code == 200, body
+    assert_schema("PlanResponse", body)
+    assert body["status"] == "optimal" and body["algorithm"].startswith(name.split("-")[0])
+    r2, lex = plan(api, REEF, "?algorithm=lcbs")
+    if name == "mocbs":
+        # the frontier's lexicographic minimum under the order is LCBS's optimum
+        assert body["frontier"] and body["total"] == lex["total"]
+        assert lex["total"] in body["frontier"]
+    if name == "scalarized":
+        assert body["m_check"] in {"certified", "differs", "too-small", "plausible"}
+    if name.startswith("bbmocbs"):
+        assert body["frontier"] == [body["total"]]
 
 
 # -- /validate --------------------------------------------------------------------------
