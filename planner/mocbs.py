@@ -176,9 +176,8 @@ def pareto_paths(
     move = [tuple(cm.move[i][c] for i in range(n)) for c in range(size)]
     wait = [tuple(cm.wait[i][c] for i in range(n)) for c in range(size)]
     nbrs = grid.neighbors
-    vertex, edge, ranges = cons.vertex, cons.edge, cons.ranges
     t_stat = cons.last_time + 1
-    goal_ok = goal not in ranges
+    goal_ok = goal not in cons.ranges
     labels: dict[int, list[_Label]] = {}
     sols: list[tuple[Vec, _Label]] = []
     seq = itertools.count()
@@ -211,12 +210,8 @@ def pareto_paths(
             heapq.heappush(heap, (tuple(g[i] for i in ranks), t, next(seq), True, lab))
         nt = t + 1
         kt = (nt if nt < t_stat else t_stat) * size
-        base_e = t * size
         for u in (*nbrs[v], v):
-            if nt * size + u in vertex or (base_e + v) * size + u in edge:
-                continue
-            r = ranges.get(u)
-            if r is not None and nt >= r:
+            if cons.blocked(v, u, t):
                 continue
             hu = h[u]
             if hu is None:
