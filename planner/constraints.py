@@ -85,9 +85,6 @@ class AgentConstraints:
         return r is not None and nt >= r
 
 
-EMPTY = AgentConstraints(0, frozenset(), frozenset(), {}, -1, -1, -1)
-
-
 @dataclass(frozen=True)
 class ConflictTable:
     """Where the *other* agents are, to break ties toward fewer conflicts."""

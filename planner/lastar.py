@@ -130,7 +130,7 @@ def plan_single(
     grid = env.grid
     size = grid.size
     if cons is None:
-        cons = AgentConstraints(size, frozenset(), frozenset(), {}, -1, -1, -1)
+        cons = AgentConstraints.compile((), size, goal)
     h = env.heuristic(goal)
     if h[start] is None:
         return None

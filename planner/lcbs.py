@@ -204,7 +204,7 @@ def cbs(
         problem.grid, CostModel(problem.grid, (first,)), problem.starts, problem.goals
     )
     res = lcbs(single, (0,), time_limit=time_limit, max_expansions=max_expansions, config=config)
-    return PlanResult(**{**res.__dict__, "algorithm": "cbs"})
+    return replace(res, algorithm="cbs")
 
 
 class _Solver:

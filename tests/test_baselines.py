@@ -222,16 +222,10 @@ DATA = Path(__file__).resolve().parents[1] / "planner" / "data" / "movingai"
 
 
 @pytest.mark.parametrize("algorithm", ["scalarized", "mocbs", "bbmocbs-k", "bbmocbs-2"])
-def test_cli_plan_algorithms(tmp_path, algorithm):
+def test_cli_plan_algorithms(room_cost_files, algorithm):
     from mrcussp.cmd_plan import load_problem
 
-    ones = " ".join(["1"] * 32)
-    stripes = "\n".join(
-        (" ".join(["1"] * 32) if y % 4 == 0 else " ".join(["0"] * 32)) for y in range(32)
-    )
-    (tmp_path / "time.cost").write_text("\n".join([ones] * 32))
-    (tmp_path / "stripes.cost").write_text(stripes)
-    costs = f"{tmp_path / 'time.cost'},{tmp_path / 'stripes.cost'}"
+    costs = room_cost_files
     mp, sc = str(DATA / "room-32-32-4.map"), str(DATA / "room-32-32-4-even-1.scen")
     args = ["plan", "-m", mp, "-a", sc, "-k", "3", "--costs", costs, "--json"]
     args += ["--algorithm", algorithm, "-t", "60"]

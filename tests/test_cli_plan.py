@@ -37,14 +37,8 @@ def test_plan_json_is_one_valid_object(tmp_path):
     assert out["total"] == [sum(c[0] for c in out["costs"])]
 
 
-def test_plan_with_cost_layers_and_order(tmp_path):
-    ones = " ".join(["1"] * 32)
-    stripes = "\n".join(
-        (" ".join(["1"] * 32) if y % 4 == 0 else " ".join(["0"] * 32)) for y in range(32)
-    )
-    (tmp_path / "time.cost").write_text("\n".join([ones] * 32))
-    (tmp_path / "stripes.cost").write_text(stripes)
-    costs = f"{tmp_path / 'time.cost'},{tmp_path / 'stripes.cost'}"
+def test_plan_with_cost_layers_and_order(room_cost_files):
+    costs = room_cost_files
     outs = {}
     for order in ("0,1", "1,0"):
         r = mrcussp(
