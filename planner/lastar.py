@@ -18,6 +18,15 @@ the paths that satisfy the constraints (ties broken by fewest conflicts with the
 agents' current paths, then deterministically). The goal may only be *parked on* (final
 arrival) at a time after every constraint that mentions it (``AgentConstraints.may_finish``).
 
+Ranking (``relaxed``): by default ties in cost are broken by fewest conflicts. A *relaxed*
+search ranks conflicts above the last packed tier instead, i.e. it compares ``(cost without
+its last tier, conflicts, last tier)``: the path is optimal in every tier but the last and,
+among those, has the fewest conflicts. Its cost is then only an upper bound of the optimum
+in the last tier (LCBS keeps lower bounds separately). It is the same A*: only the integer
+encoding of step costs, heuristic and conflict increments changes (see :class:`Ranking`),
+and the encoded heuristic stays consistent because any step that keeps the prefix of
+``h`` exact keeps its last tier exact too.
+
 Time does not grow without bound: past ``T = max(last constraint time, last time of any
 other path) + 1`` nothing changes with time any more, so states ``(v, t >= T)`` are merged
 into ``(v, T)``. The state space is therefore finite and a search on an unreachable goal
@@ -51,8 +60,42 @@ CHECK_EVERY = 512
 #: 2^32 conflicts in one path is out of reach, so the comparison stays lexicographic
 CC_BITS = 32
 CC_MASK = (1 << CC_BITS) - 1
-#: ``(cell, packed step cost << CC_BITS, packed h, packed h << CC_BITS)``
-Successor = tuple[int, int, int, int]
+#: ``(cell, encoded step cost, encoded h)`` (see :class:`Ranking`)
+Successor = tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class Ranking:
+    """How LA* encodes ``(cost, conflicts)`` into one integer key.
+
+    Exact (``split_bits == 0``): ``cost << CC_BITS | conflicts``, conflicts break ties only.
+    Relaxed: the packed cost's low ``split_bits`` (its last tier) move below the conflict
+    count: ``prefix << (CC_BITS + split_bits) | conflicts << split_bits | last``.
+    """
+
+    split_bits: int = 0
+
+    @property
+    def conflict(self) -> int:
+        """Encoded value of one conflict."""
+        return 1 << self.split_bits
+
+    def encode(self, cost: int) -> int:
+        k = self.split_bits
+        if k == 0:
+            return cost << CC_BITS
+        return ((cost >> k) << (CC_BITS + k)) | (cost & ((1 << k) - 1))
+
+    def decode(self, key: int) -> tuple[int, int]:
+        """``(packed cost, conflicts)`` of an encoded key."""
+        k = self.split_bits
+        if k == 0:
+            return key >> CC_BITS, key & CC_MASK
+        low = key & ((1 << k) - 1)
+        return ((key >> (CC_BITS + k)) << k) | low, (key >> k) & CC_MASK
+
+
+EXACT = Ranking()
 
 
 @dataclass(frozen=True)
@@ -77,12 +120,29 @@ class LowLevelEnv:
     packing: Packing = field(init=False)
     horizon_hits: int = 0
     _h: dict[int, list[int | None]] = field(default_factory=dict, repr=False)
-    _succ: dict[int, list[tuple[Successor, ...]]] = field(default_factory=dict, repr=False)
+    _succ: dict[tuple[int, bool], list[tuple[Successor, ...]]] = field(
+        default_factory=dict, repr=False
+    )
 
     def __post_init__(self) -> None:
         cm = self.costs if self.costs is not None else CostModel.unit(self.grid)
         self.costs = cm
         self.packing = Packing(cm, self.order)
+
+    @property
+    def can_relax(self) -> bool:
+        """Is there a tier above the last one, so that a relaxed search differs?"""
+        return self.packing.width >= 2
+
+    def ranking(self, relaxed: bool) -> Ranking:
+        if relaxed and self.can_relax:
+            return Ranking(self.packing.bits)
+        return EXACT
+
+    def last_tier_dropped(self, cost: int) -> int:
+        """``cost`` with its last packed tier set to 0 (a lower bound of equal prefix)."""
+        k = self.packing.bits
+        return (cost >> k) << k
 
     def heuristic(self, goal: int) -> list[int | None]:
         """Exact packed cost-to-go to ``goal`` from every cell (``None``: unreachable)."""
@@ -92,16 +152,19 @@ class LowLevelEnv:
             self._h[goal] = h
         return h
 
-    def successors(self, goal: int) -> list[tuple[Successor, ...]]:
+    def successors(self, goal: int, relaxed: bool = False) -> list[tuple[Successor, ...]]:
         """Per cell ``v``: the actions out of ``v`` toward ``goal`` (neighbours, then wait).
 
-        Each is ``(u, cost << CC_BITS, h(u), h(u) << CC_BITS)``, cells that cannot reach
-        the goal left out: what LA* would otherwise recompute for every expansion.
+        Each is ``(u, encoded step cost, encoded h(u))`` under :meth:`ranking`, cells that
+        cannot reach the goal left out: what LA* would otherwise recompute per expansion.
         """
-        table = self._succ.get(goal)
+        rk = self.ranking(relaxed)
+        key = (goal, rk is not EXACT)
+        table = self._succ.get(key)
         if table is None:
             h = self.heuristic(goal)
             move, wait = self.packing.move, self.packing.wait
+            enc = rk.encode
             table = []
             for v, nb in enumerate(self.grid.neighbors):
                 acts = []
@@ -109,9 +172,9 @@ class LowLevelEnv:
                     hu = h[u]
                     if hu is not None:
                         step = wait[v] if u == v else move[u]
-                        acts.append((u, step << CC_BITS, hu, hu << CC_BITS))
+                        acts.append((u, enc(step), enc(hu)))
                 table.append(tuple(acts))
-            self._succ[goal] = table
+            self._succ[key] = table
         return table
 
     def distance(self, a: int, b: int) -> int | None:
@@ -147,10 +210,12 @@ def plan_single(
     cons: AgentConstraints | None = None,
     table: ConflictTable = EMPTY_TABLE,
     budget: Budget | None = None,
+    relaxed: bool = False,
 ) -> SinglePath | None:
     """Lexicographically optimal path ``start -> goal`` under ``cons``; ``None`` if none.
 
-    Raises :class:`planner.budget.BudgetExceeded` when ``budget`` runs out.
+    ``relaxed``: optimal in every tier but the last, fewest conflicts among those (module
+    docstring). Raises :class:`planner.budget.BudgetExceeded` when ``budget`` runs out.
     """
     grid = env.grid
     size = grid.size
@@ -159,7 +224,9 @@ def plan_single(
     h = env.heuristic(goal)
     if h[start] is None:
         return None
-    succ = env.successors(goal)
+    rk = env.ranking(relaxed)
+    one = rk.conflict
+    succ = env.successors(goal, relaxed)
     vertex, edge, ranges = cons.vertex, cons.edge, cons.ranges
     use_table = table.last_time >= 0
     tvertex, tedge, tparked = table.vertex, table.edge, table.parked
@@ -171,13 +238,14 @@ def plan_single(
     start_key = start
     if start in ranges and ranges[start] <= 0:
         return None
-    # (g, conflicts) is compared lexicographically as one integer: g << CC_BITS | conflicts
+    # (g, conflicts) is compared lexicographically as one integer, encoded by ``rk``
     best: dict[int, int] = {start_key: 0}
     parent: dict[int, int] = {start_key: -1}
     h0 = h[start]
     assert h0 is not None
-    # entries: (f << CC_BITS | conflicts, h, seq, cell, time, key); cell -1: parked terminal
-    heap: list[tuple[int, int, int, int, int, int]] = [(h0 << CC_BITS, h0, 0, start, 0, start_key)]
+    h0 = rk.encode(h0)
+    # entries: (encoded f, encoded h, seq, cell, time, key); cell -1: parked terminal
+    heap: list[tuple[int, int, int, int, int, int]] = [(h0, h0, 0, start, 0, start_key)]
     last_c = cons.last_time
     seq = 1
     expanded = 0
@@ -188,8 +256,9 @@ def plan_single(
                 budget.charge(expanded)
             if pruned:
                 env.horizon_hits += 1
-            return SinglePath(_reconstruct(parent, key, size, t), fcc >> CC_BITS, fcc & CC_MASK)
-        gcc = fcc - (hv << CC_BITS)
+            cost, conflicts = rk.decode(fcc)
+            return SinglePath(_reconstruct(parent, key, size, t), cost, conflicts)
+        gcc = fcc - hv
         if best[key] != gcc:
             continue
         expanded += 1
@@ -197,7 +266,7 @@ def plan_single(
             budget.charge(CHECK_EVERY)
             expanded = 0
         if v == goal and not goal_blocked and cons.may_finish(goal, t):
-            extra = table.later_visits(goal, t) if use_table else 0
+            extra = table.later_visits(goal, t) * one if use_table else 0
             heapq.heappush(heap, (gcc + extra, 0, seq, -1, t, key))
             seq += 1
         nt = t + 1
@@ -207,7 +276,7 @@ def plan_single(
         kt = (nt if nt < t_stat else t_stat) * size
         base_e = t * size
         constrained = nt <= last_c
-        for u, step, hu, hu_hi in succ[v]:
+        for u, step, hu in succ[v]:
             if constrained and (nt * size + u in vertex or (base_e + v) * size + u in edge):
                 continue
             if ranges:
@@ -216,19 +285,19 @@ def plan_single(
                     continue
             ngcc = gcc + step
             if use_table:
-                ngcc += tvertex.get(nt * size + u, 0)
+                ngcc += tvertex.get(nt * size + u, 0) * one
                 p = tparked.get(u)
                 if p is not None and nt > p:
-                    ngcc += 1
+                    ngcc += one
                 if u != v:
-                    ngcc += tedge.get((base_e + u) * size + v, 0)
+                    ngcc += tedge.get((base_e + u) * size + v, 0) * one
             nkey = kt + u
             old = best.get(nkey)
             if old is not None and old <= ngcc:
                 continue
             best[nkey] = ngcc
             parent[nkey] = key
-            heapq.heappush(heap, (ngcc + hu_hi, hu, seq, u, nt, nkey))
+            heapq.heappush(heap, (ngcc + hu, hu, seq, u, nt, nkey))
             seq += 1
     if budget is not None:
         budget.charge(expanded)

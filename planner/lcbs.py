@@ -60,7 +60,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 from planner.budget import Budget, BudgetExceeded
-from planner.constraints import AgentConstraints, ConflictTable, Constraint, Kind, Occupancy
+from planner.constraints import (
+    EMPTY_TABLE,
+    AgentConstraints,
+    ConflictTable,
+    Constraint,
+    Kind,
+    Occupancy,
+)
 from planner.errors import InvalidProblem
 from planner.lastar import LowLevelEnv, SinglePath, plan_single
 from planner.meta_agent import path_cost, plan_joint
@@ -95,6 +102,10 @@ class LcbsConfig:
     pairwise_share: float = 0.25
     #: rectangle reasoning (barrier constraints, Li et al. AAAI 2019; see _rectangle)
     rectangle: bool = True
+    #: relaxed low level: each path is optimal in every tier but the last and has the
+    #: fewest conflicts among those (conflict avoidance ranks above the last tier); the CT
+    #: keeps exact per-agent lower bounds apart from the paths' costs (see ``_tighten``)
+    relaxed: bool = True
     horizon: int | None = None
 
 
@@ -113,11 +124,12 @@ Side = tuple[Constraint, ...]  #: the constraints one child adds, all on one age
 
 @dataclass(frozen=True)
 class _Replan:
-    """Paths of one group after adding one constraint, and the group's new cost."""
+    """Paths of one group after adding one constraint, the group's new cost and bound."""
 
     members: tuple[int, ...]
     paths: tuple[tuple[int, ...], ...]
     cost: int
+    lb: int  #: lower bound of the group's optimal cost under its constraints (<= cost)
 
 
 @dataclass(frozen=True)
@@ -126,6 +138,7 @@ class _Eval:
     cons: tuple[Side, Side]
     plans: tuple[_Replan | None, _Replan | None]
     deltas: tuple[int | None, int | None]  #: cost increase per side; None: side infeasible
+    bounds: tuple[int | None, int | None]  #: lower-bound increase per side (>= 0)
     rectangle: bool = False  #: split by barriers instead of the conflict's own constraints
 
     @property
@@ -180,6 +193,9 @@ class _Node:
         "paths",
         "costs",
         "total",
+        "lbs",
+        "lb_total",
+        "tight",
         "groups",
         "pairs",
         "conflicts",
@@ -194,15 +210,21 @@ class _Node:
         cids: tuple[int, ...],
         paths: tuple[tuple[int, ...], ...],
         costs: tuple[int, ...],
+        lbs: tuple[int, ...],
         groups: tuple[int, ...],
         pairs: dict[tuple[int, int], int],
         conflicts: list[Conflict],
     ) -> None:
         self.cons = cons
-        self.cids = cids  #: identity of each agent's constraint list, for the replan cache
+        self.cids = cids  #: identity of each agent's constraint list, for the caches
         self.paths = paths
         self.costs = costs
         self.total = sum(costs)
+        #: per agent a lower bound of its optimal cost under its constraints (<= its cost)
+        self.lbs = lbs
+        self.lb_total = sum(lbs)
+        #: the bounds of relaxed paths were made exact (``_tighten``)
+        self.tight = self.lb_total == self.total
         self.groups = groups
         self.pairs = pairs
         self.conflicts = conflicts
@@ -276,6 +298,9 @@ class _Solver:
         self.seq = itertools.count()
         self.cid = itertools.count(self.k)
         self.cache: dict[tuple[tuple[int, ...], Side], _Replan | None] = {}
+        self.cid_of: dict[tuple[int, Side], int] = {}
+        self.exact_lb: dict[int, int] = {}  #: exact LA* cost per constraint list (cid)
+        self.relax = config.relaxed and env.can_relax
         self.members_of: dict[tuple[int, ...], dict[int, tuple[int, ...]]] = {}
         self.stats = dict(
             ct_expanded=0,
@@ -309,11 +334,20 @@ class _Solver:
                 current = f
                 self.stats["ct_expanded"] += 1
                 self.budget.check()
+                if not node.tight:
+                    self._tighten(node)
+                    if node.lb_total + node.h > f:
+                        self._push(open_, node)
+                        continue
                 if not node.conflicts:
-                    return Status.OPTIMAL, StopReason.SOLVED, node, node.total
+                    if node.lb_total == node.total:
+                        return Status.OPTIMAL, StopReason.SOLVED, node, node.total
+                    node = self._settle(node)  # same constraints, exact paths
+                    if not node.conflicts:
+                        return Status.OPTIMAL, StopReason.SOLVED, node, node.total
                 if node.evals is None:
                     ok = self._evaluate(node)
-                    if not ok or node.total + node.h > f:
+                    if not ok or node.lb_total + node.h > f:
                         node.occ = None  # a CT node holds no counts while on OPEN
                         if ok:
                             self._push(open_, node)
@@ -331,35 +365,41 @@ class _Solver:
 
     def _push(self, open_: list[tuple[int, int, int, _Node]], node: _Node) -> None:
         self.stats["ct_generated"] += 1
-        heapq.heappush(open_, (node.total + node.h, len(node.conflicts), next(self.seq), node))
+        heapq.heappush(open_, (node.lb_total + node.h, len(node.conflicts), next(self.seq), node))
 
     # -- nodes ----------------------------------------------------------------------------
     def _root(self) -> _Node | None:
         paths: list[tuple[int, ...]] = []
+        lbs: list[int] = []
         occ = Occupancy.build((), self.size)
+        cons: tuple[ConsList, ...] = self.init_cons or (None,) * self.k
         for i in range(self.k):
             table = ConflictTable.from_occupancy(occ.copy(), paths)
-            sp = self._plan_single(i, self.init_cons[i] if self.init_cons else None, table)
-            if sp is None:
+            static = self.env.distance(self.starts[i], self.goals[i])
+            plan = self._plan_group((i,), cons, table, 0 if static is None else static)
+            if plan is None:
                 return None
-            paths.append(sp.cells)
-            occ.add(sp.cells)
-        cons: tuple[ConsList, ...] = self.init_cons or (None,) * self.k
+            paths.append(plan.paths[0])
+            lbs.append(plan.lb)
+            occ.add(plan.paths[0])
         groups = tuple(range(self.k))
         conflicts = self._conflicts(tuple(paths), groups)
-        return self._make(cons, tuple(range(self.k)), tuple(paths), groups, {}, conflicts)
+        return self._make(
+            cons, tuple(range(self.k)), tuple(paths), tuple(lbs), groups, {}, conflicts
+        )
 
     def _make(
         self,
         cons: tuple[ConsList, ...],
         cids: tuple[int, ...],
         paths: tuple[tuple[int, ...], ...],
+        lbs: tuple[int, ...],
         groups: tuple[int, ...],
         pairs: dict[tuple[int, int], int],
         conflicts: list[Conflict],
     ) -> _Node:
         costs = tuple(path_cost(self.env, p) for p in paths)
-        return _Node(cons, cids, paths, costs, groups, pairs, conflicts)
+        return _Node(cons, cids, paths, costs, lbs, groups, pairs, conflicts)
 
     def _conflicts(
         self, paths: tuple[tuple[int, ...], ...], groups: tuple[int, ...]
@@ -483,7 +523,9 @@ class _Solver:
             cl = cl[1]
         return AgentConstraints.compile(items, self.size, self.goals[agent])
 
-    def _plan_single(self, agent: int, cl: ConsList, table: ConflictTable) -> SinglePath | None:
+    def _plan_single(
+        self, agent: int, cl: ConsList, table: ConflictTable, relaxed: bool
+    ) -> SinglePath | None:
         self.stats["low_level_searches"] += 1
         return plan_single(
             self.env,
@@ -492,6 +534,7 @@ class _Solver:
             self._compiled(agent, cl),
             table,
             self.budget,
+            relaxed,
         )
 
     def _occ(self, node: _Node) -> Occupancy:
@@ -516,12 +559,21 @@ class _Solver:
         members: tuple[int, ...],
         cons: tuple[ConsList, ...],
         table: ConflictTable,
+        floor: int = 0,
     ) -> _Replan | None:
+        """Replan ``members`` jointly; ``floor``: a known lower bound of a singleton's cost.
+
+        A singleton gets a relaxed path (``LcbsConfig.relaxed``); its bound is the larger of
+        ``floor`` and the path's cost without its last tier (the relaxed search is exact in
+        every other tier). A meta-agent is planned exactly: its bound is its cost.
+        """
         if len(members) == 1:
-            sp = self._plan_single(members[0], cons[members[0]], table)
+            sp = self._plan_single(members[0], cons[members[0]], table, self.relax)
             if sp is None:
                 return None
-            return _Replan(members, (sp.cells,), path_cost(self.env, sp.cells))
+            cost = path_cost(self.env, sp.cells)
+            lb = cost if not self.relax else max(floor, self.env.last_tier_dropped(cost))
+            return _Replan(members, (sp.cells,), cost, min(lb, cost))
         self.stats["low_level_searches"] += 1
         res = plan_joint(
             self.env,
@@ -534,7 +586,8 @@ class _Solver:
         if res is None:
             return None
         paths = tuple(sp.cells for sp in res)
-        return _Replan(members, paths, sum(path_cost(self.env, p) for p in paths))
+        cost = sum(path_cost(self.env, p) for p in paths)
+        return _Replan(members, paths, cost, cost)
 
     def _replan(self, node: _Node, side: Side) -> _Replan | None:
         """Replan the group of the agent of ``side`` with ``side`` added (cached)."""
@@ -545,7 +598,8 @@ class _Solver:
             return self.cache[key]
         cons = list(node.cons)
         cons[agent] = _push(cons[agent], side)
-        res = self._plan_group(members, tuple(cons), self._table(node, members))
+        floor = node.lbs[agent] if len(members) == 1 else 0
+        res = self._plan_group(members, tuple(cons), self._table(node, members), floor)
         self.cache[key] = res
         return res
 
@@ -623,6 +677,9 @@ class _Solver:
     def _group_cost(self, node: _Node, gid: int) -> int:
         return sum(node.costs[i] for i in self._members(node.groups, gid))
 
+    def _group_lb(self, node: _Node, gid: int) -> int:
+        return sum(node.lbs[i] for i in self._members(node.groups, gid))
+
     def _evaluate(self, node: _Node) -> bool:
         """Classify conflicts by replanning each side; set the lower bound ``node.h``.
 
@@ -662,7 +719,11 @@ class _Solver:
             None if p is None else p.cost - self._group_cost(node, node.groups[side[0].agent])
             for p, side in zip(plans, cons, strict=True)
         )
-        return _Eval(c, cons, plans, (deltas[0], deltas[1]), rectangle)
+        bounds = tuple(
+            None if p is None else p.lb - self._group_lb(node, node.groups[side[0].agent])
+            for p, side in zip(plans, cons, strict=True)
+        )
+        return _Eval(c, cons, plans, (deltas[0], deltas[1]), (bounds[0], bounds[1]), rectangle)
 
     def _matching_bound(self, node: _Node, evals: list[_Eval]) -> int:
         """Sum over a matching of cardinal conflicts of the cheaper side's increase.
@@ -674,15 +735,16 @@ class _Solver:
         for e in evals:
             if e.cardinality < 2:
                 continue
-            d = [x for x in e.deltas if x is not None]
+            d = [x for x in e.bounds if x is not None]
             a, b = e.conflict.a, e.conflict.b
-            w = min(d)
+            w = max(0, min(d))
             if self.config.pairwise and node.groups[a] == a and node.groups[b] == b:
                 pw = self._pair_increase(node, a, b)
                 if pw is None:
                     return _INFEASIBLE_PAIR
                 w = max(w, pw)
-            cands.append((w, node.groups[a], node.groups[b]))
+            if w > 0:
+                cands.append((w, node.groups[a], node.groups[b]))
         cands.sort(key=lambda x: -x[0])
         used: set[int] = set()
         h = 0
@@ -733,11 +795,11 @@ class _Solver:
             if status is Status.INFEASIBLE:
                 self.pair_cache[key] = None
             else:  # a sub-search stopped before any bound falls back to no increase
-                self.pair_cache[key] = node.costs[a] + node.costs[b] if bound is None else bound
+                self.pair_cache[key] = node.lbs[a] + node.lbs[b] if bound is None else bound
         value = self.pair_cache[key]
         if value is None:
             return None
-        return value - node.costs[a] - node.costs[b]
+        return value - node.lbs[a] - node.lbs[b]
 
     def _expand(self, node: _Node) -> list[_Node]:
         """Children of ``node``; bypassing or merging may instead return one new node."""
@@ -763,12 +825,20 @@ class _Solver:
         kids: list[_Node] = []
         pairs = dict(node.pairs)
         pairs[pk] = pairs.get(pk, 0) + 1
-        for con, plan, delta in zip(best.cons, best.plans, best.deltas, strict=True):
+        for con, plan, delta, bound in zip(
+            best.cons, best.plans, best.deltas, best.bounds, strict=True
+        ):
             if plan is None:
                 continue
             kid = self._apply(node, con, plan, pairs)
-            if cfg.bypass and delta == 0 and len(kid.conflicts) < len(node.conflicts):
-                # same cost, fewer conflicts: adopt the path, keep the parent's constraints
+            if (
+                cfg.bypass
+                and delta == 0
+                and bound == 0
+                and len(kid.conflicts) < len(node.conflicts)
+            ):
+                # same cost and bound, fewer conflicts: adopt the path, keep the parent's
+                # constraints (and so the parent's bounds)
                 self.stats["bypasses"] += 1
                 return [
                     _Node(
@@ -776,6 +846,7 @@ class _Solver:
                         node.cids,
                         kid.paths,
                         kid.costs,
+                        node.lbs,
                         node.groups,
                         node.pairs,
                         kid.conflicts,
@@ -791,15 +862,80 @@ class _Solver:
         cons = list(node.cons)
         cons[agent] = _push(cons[agent], side)
         cids = list(node.cids)
-        cids[agent] = next(self.cid)
+        cids[agent] = self._child_cid(node.cids[agent], side)
         paths = list(node.paths)
+        lbs = list(node.lbs)
         for i, p in zip(plan.members, plan.paths, strict=True):
             paths[i] = p
+            lbs[i] = plan.lb if len(plan.members) == 1 else path_cost(self.env, p)
         new = tuple(paths)
         conflicts = self._child_conflicts(
             node.conflicts, new, node.groups, plan.members, self._others(node, plan.members)
         )
-        return self._make(tuple(cons), tuple(cids), new, node.groups, pairs, conflicts)
+        return self._make(tuple(cons), tuple(cids), new, tuple(lbs), node.groups, pairs, conflicts)
+
+    def _child_cid(self, cid: int, side: Side) -> int:
+        """Identity of the constraint list ``cid`` plus ``side`` (the same list, one id)."""
+        key = (cid, side)
+        out = self.cid_of.get(key)
+        if out is None:
+            out = self.cid_of[key] = next(self.cid)
+        return out
+
+    # -- exact bounds for relaxed paths ---------------------------------------------------
+    def _exact(self, node: _Node, i: int, table: ConflictTable) -> SinglePath:
+        """Exact LA* path of singleton ``i`` under its constraints in ``node``."""
+        sp = self._plan_single(i, node.cons[i], table, False)
+        assert sp is not None  # the relaxed search found a path under the same constraints
+        self.exact_lb[node.cids[i]] = sp.cost
+        return sp
+
+    def _tighten(self, node: _Node) -> None:
+        """Make the bounds of ``node``'s relaxed paths exact (lazily, when it is popped).
+
+        A relaxed path is optimal in every tier but the last, so its bound was the parent's
+        bound or its cost without the last tier; the exact LA* optimum replaces it (cached
+        per constraint list). The paths stay: they are legal, only their costs may exceed
+        the bounds, which ``_settle`` resolves once no conflict is left.
+        """
+        lbs = list(node.lbs)
+        for i in range(self.k):
+            if lbs[i] < node.costs[i]:
+                lb = self.exact_lb.get(node.cids[i])
+                if lb is None:
+                    lb = self._exact(node, i, EMPTY_TABLE).cost
+                lbs[i] = lb
+        node.lbs = tuple(lbs)
+        node.lb_total = sum(lbs)
+        node.tight = True
+
+    def _settle(self, node: _Node) -> _Node:
+        """A conflict-free node whose relaxed paths cost more than their exact bounds.
+
+        Replaces those paths with exact ones (same constraints, conflicts with the others
+        avoided where the cost allows), so the node's cost is its bound; the conflicts this
+        brings back are split as usual.
+        """
+        paths = list(node.paths)
+        occ = self._occ(node).copy()
+        for i in range(self.k):
+            if node.lbs[i] < node.costs[i]:
+                occ.remove(paths[i])
+                others = [paths[j] for j in range(self.k) if j != i]
+                sp = self._exact(node, i, ConflictTable.from_occupancy(occ.copy(), others))
+                paths[i] = sp.cells
+                occ.add(sp.cells)
+        new = tuple(paths)
+        lbs = tuple(path_cost(self.env, p) for p in new)
+        return self._make(
+            node.cons,
+            node.cids,
+            new,
+            lbs,
+            node.groups,
+            node.pairs,
+            self._conflicts(new, node.groups),
+        )
 
     def _merge(self, node: _Node, ga: int, gb: int) -> _Node | None:
         """Merge groups ``ga`` and ``gb`` into one meta-agent and replan it jointly."""
@@ -818,11 +954,13 @@ class _Solver:
         if plan is None:  # no joint plan under these constraints: the subtree is empty
             return None
         paths = list(node.paths)
+        lbs = list(node.lbs)
         for i, p in zip(plan.members, plan.paths, strict=True):
             paths[i] = p
+            lbs[i] = path_cost(self.env, p)  # planned exactly
         occ = self._others(node, members)
         conflicts = self._child_conflicts(node.conflicts, tuple(paths), groups, members, occ)
-        return self._make(node.cons, node.cids, tuple(paths), groups, pairs, conflicts)
+        return self._make(node.cons, node.cids, tuple(paths), tuple(lbs), groups, pairs, conflicts)
 
     # -- result ---------------------------------------------------------------------------
     def _result(

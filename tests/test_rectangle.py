@@ -69,7 +69,7 @@ def test_paths_violating_both_barriers_always_collide(case):
         tuple(grid.cell(c) for c in _straight(s, v)[:-1] + _straight(v, g))
         for s, g in ((sa, ga), (sb, gb))
     )
-    node = L._Node((None, None), (0, 1), paths, (0, 0), (0, 1), {}, [])
+    node = L._Node((None, None), (0, 1), paths, (0, 0), (0, 0), (0, 1), {}, [])
     split = solver._rectangle(node, L.Conflict(Kind.VERTEX, 0, 1, t, grid.cell(v)))
     assume(split is not None)
     starts = (sa, sb)
