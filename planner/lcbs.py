@@ -309,6 +309,8 @@ class _Solver:
             bypasses=0,
             merges=0,
             rectangle_splits=0,
+            bound_searches=0,
+            settled_nodes=0,
             cardinal_conflicts=0,
             semi_cardinal_conflicts=0,
             target_conflicts=0,
@@ -885,6 +887,7 @@ class _Solver:
     # -- exact bounds for relaxed paths ---------------------------------------------------
     def _exact(self, node: _Node, i: int, table: ConflictTable) -> SinglePath:
         """Exact LA* path of singleton ``i`` under its constraints in ``node``."""
+        self.stats["bound_searches"] += 1
         sp = self._plan_single(i, node.cons[i], table, False)
         assert sp is not None  # the relaxed search found a path under the same constraints
         self.exact_lb[node.cids[i]] = sp.cost
@@ -916,6 +919,7 @@ class _Solver:
         avoided where the cost allows), so the node's cost is its bound; the conflicts this
         brings back are split as usual.
         """
+        self.stats["settled_nodes"] += 1
         paths = list(node.paths)
         occ = self._occ(node).copy()
         for i in range(self.k):

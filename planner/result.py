@@ -29,7 +29,12 @@ class StopReason(str, Enum):
 
 @dataclass(frozen=True)
 class SearchStats:
-    """Counters of one search; every planner fills what applies to it."""
+    """Counters of one search; every planner fills what applies to it.
+
+    LCBS with a relaxed low level: ``bound_searches`` counts the exact LA* runs that made a
+    relaxed path's lower bound exact, ``settled_nodes`` the conflict-free CT nodes whose
+    relaxed paths had to be replaced by exact ones before they could be returned.
+    """
 
     seconds: float = 0.0
     ct_expanded: int = 0
@@ -42,6 +47,8 @@ class SearchStats:
     semi_cardinal_conflicts: int = 0
     target_conflicts: int = 0
     rectangle_splits: int = 0
+    bound_searches: int = 0
+    settled_nodes: int = 0
 
     def as_dict(self) -> dict[str, float | int]:
         return dict(self.__dict__)

@@ -108,6 +108,8 @@ class StatsModel(Model):
     semi_cardinal_conflicts: int = 0
     target_conflicts: int = 0
     rectangle_splits: int = 0
+    bound_searches: int = 0
+    settled_nodes: int = 0
 
 
 class PlanResponse(Model):

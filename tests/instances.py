@@ -9,7 +9,20 @@ from planner import CostModel, Grid, MapfProblem, Objective
 
 
 @st.composite
-def small_instances(draw, max_side: int = 6, max_agents: int = 3, max_objectives: int = 3):
+def small_instances(
+    draw,
+    max_side: int = 6,
+    max_agents: int = 3,
+    max_objectives: int = 3,
+    min_objectives: int = 1,
+    values: tuple[int, ...] = (0, 0, 1, 2),
+    uniform_first: bool = False,
+):
+    """A grid of at most ``max_side`` squared cells, 2..``max_agents`` robots, random layers.
+
+    Layer values are drawn from ``values``; ``uniform_first`` makes objective 0 cost 1
+    everywhere (like salp's energy), so that the other tiers decide among many ties.
+    """
     w = draw(st.integers(2, max_side))
     h = draw(st.integers(2, max_side))
     free = draw(
@@ -23,11 +36,14 @@ def small_instances(draw, max_side: int = 6, max_agents: int = 3, max_objectives
         free_xy = [(x, y) for y in range(h) for x in range(w)]
     starts = draw(st.permutations(free_xy).map(lambda p: p[:k]))
     goals = draw(st.permutations(free_xy).map(lambda p: p[:k]))
-    n = draw(st.integers(1, max_objectives))
+    n = draw(st.integers(min_objectives, max_objectives))
     grid = Grid(cells)
     objs = []
     for i in range(n):
-        vals = draw(st.lists(st.sampled_from([0, 0, 1, 2]), min_size=w * h, max_size=w * h))
+        if uniform_first and i == 0:
+            objs.append(Objective("o0", np.ones((h, w))))
+            continue
+        vals = draw(st.lists(st.sampled_from(values), min_size=w * h, max_size=w * h))
         objs.append(Objective(f"o{i}", np.array(vals, dtype=float).reshape(h, w)))
     problem = MapfProblem(grid, CostModel(grid, tuple(objs)), starts, goals)
     order = tuple(draw(st.permutations(list(range(n)))))
