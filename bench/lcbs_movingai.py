@@ -77,6 +77,7 @@ VARIANTS = {
     "no-bypass": {"bypass": False},
     "no-target": {"target_reasoning": False},
     "no-rectangle": {"rectangle": False},
+    "no-relaxed": {"relaxed": False},
     "first-conflict": {"max_evaluated": 1, "heuristic": False, "pairwise": False},
 }
 

@@ -25,6 +25,17 @@ subtree, so best-first order gives optimality; finiteness comes from meta-agent 
 finite; LA* itself is finite because time collapses past the last constraint. No horizon
 is needed; a user-set ``horizon`` is honoured and reported (``horizon_limited``).
 
+Relaxed low level (``LcbsConfig.relaxed``, on by default): LA* ranks conflicts with the
+other agents above the last tier of the order, so among paths optimal in every other tier
+it returns one with the fewest conflicts (exact ties-only conflict avoidance lets a sparse
+last tier, e.g. salp's time layer, pick colliding paths the CT must then split). Such a
+path's cost may exceed the agent's optimum in the last tier, so each node keeps per-agent
+lower bounds ``lbs`` apart from the path costs, and ``N.cost`` above is their sum: a child's
+bound is its parent's or the new cost without the last tier; a node's bounds are made exact
+by exact LA* when it is popped (``_tighten``), and a conflict-free node whose paths cost
+more than their bounds is given exact paths (``_settle``) before it can be returned. So the
+guarantee below is unchanged.
+
 Speed-ups (measured in ``bench/``): conflict prioritisation by cardinality, found by
 evaluating the children of the first ``max_evaluated`` conflicts (ICBS, Boyarski et al.
 2015); bypassing (Boyarski et al. 2015); target reasoning with range/length constraints
