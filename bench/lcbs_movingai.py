@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.lcbs import ConflictRank
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "data" / "movingai"
 SCEN_MAPS = ("room-32-32-4", "maze-32-32-2", "empty-32-32")
@@ -77,7 +79,8 @@ VARIANTS = {
     "no-bypass": {"bypass": False},
     "no-target": {"target_reasoning": False},
     "no-rectangle": {"rectangle": False},
-    "no-relaxed": {"relaxed": False},
+    "no-relaxed": {"conflict_rank": ConflictRank.EXACT},
+    "relaxed": {"conflict_rank": ConflictRank.RELAXED},
     "first-conflict": {"max_evaluated": 1, "heuristic": False, "pairwise": False},
 }
 

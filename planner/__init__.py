@@ -8,13 +8,14 @@ Public API::
 from planner.costs import CostModel, LexOrder, Objective
 from planner.errors import BudgetExhausted, InvalidProblem, NoSolution, PlannerError
 from planner.grid import Grid
-from planner.lcbs import LcbsConfig, cbs, lcbs
+from planner.lcbs import ConflictRank, LcbsConfig, cbs, lcbs
 from planner.problem import MapfProblem
 from planner.result import PlanResult, SearchStats, Status, StopReason
 from planner.validate import InvalidPlan, check_plan, validate_plan
 
 __all__ = [
     "BudgetExhausted",
+    "ConflictRank",
     "CostModel",
     "Grid",
     "InvalidPlan",

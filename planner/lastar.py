@@ -139,10 +139,9 @@ class LowLevelEnv:
             return Ranking(self.packing.bits)
         return EXACT
 
-    def last_tier_dropped(self, cost: int) -> int:
-        """``cost`` with its last packed tier set to 0 (a lower bound of equal prefix)."""
-        k = self.packing.bits
-        return (cost >> k) << k
+    def last_tier(self, cost: int) -> int:
+        """The last packed tier of ``cost`` (the one a relaxed search ranks below conflicts)."""
+        return cost & ((1 << self.packing.bits) - 1)
 
     def heuristic(self, goal: int) -> list[int | None]:
         """Exact packed cost-to-go to ``goal`` from every cell (``None``: unreachable)."""

@@ -25,16 +25,16 @@ subtree, so best-first order gives optimality; finiteness comes from meta-agent 
 finite; LA* itself is finite because time collapses past the last constraint. No horizon
 is needed; a user-set ``horizon`` is honoured and reported (``horizon_limited``).
 
-Relaxed low level (``LcbsConfig.relaxed``, on by default): LA* ranks conflicts with the
-other agents above the last tier of the order, so among paths optimal in every other tier
-it returns one with the fewest conflicts (exact ties-only conflict avoidance lets a sparse
-last tier, e.g. salp's time layer, pick colliding paths the CT must then split). Such a
-path's cost may exceed the agent's optimum in the last tier, so each node keeps per-agent
-lower bounds ``lbs`` apart from the path costs, and ``N.cost`` above is their sum: a child's
-bound is its parent's or the new cost without the last tier; a node's bounds are made exact
-by exact LA* when it is popped (``_tighten``), and a conflict-free node whose paths cost
-more than their bounds is given exact paths (``_settle``) before it can be returned. So the
-guarantee below is unchanged.
+Relaxed low level (:class:`ConflictRank`): LA* may rank conflicts with the other agents
+above the last tier of the order, so among paths optimal in every other tier it returns one
+with the fewest conflicts. With conflicts as exact ties only, a sparse last tier (salp's
+time or coral layer) picks colliding paths the CT must then split one by one. A relaxed
+path may cost more than the agent's optimum in the last tier, so each node keeps per-agent
+lower bounds ``lbs`` (the exact LA* optimum under the agent's constraints, found by a second
+search only when the relaxed path's cost does not prove it) apart from the path costs, and
+``N.cost`` above is the sum of the bounds. A conflict-free node whose paths cost more than
+their bounds is given exact paths (``_settle``) before it may be returned, so the guarantee
+below is unchanged.
 
 Speed-ups (measured in ``bench/``): conflict prioritisation by cardinality, found by
 evaluating the children of the first ``max_evaluated`` conflicts (ICBS, Boyarski et al.
@@ -69,6 +69,7 @@ import itertools
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from enum import Enum
 
 from planner.budget import Budget, BudgetExceeded
 from planner.constraints import (
@@ -86,6 +87,25 @@ from planner.problem import MapfProblem
 from planner.result import PlanResult, SearchStats, Status, StopReason
 
 ConsList = tuple[Constraint, "ConsList"] | None
+
+
+class ConflictRank(Enum):
+    """Where the low level ranks conflicts with the other agents' paths.
+
+    ``EXACT``: they only break ties between paths of equal cost. ``RELAXED``: above the last
+    tier of the order (module docstring); it pays where that tier is zero on most cells,
+    so relaxed paths seldom cost more, and loses where every move costs something in it
+    (random 1-5 layers: more CT nodes, see docs/benchmarks.md). ``AUTO``: ``RELAXED`` when
+    the last tier is zero on at least half of the free cells, else ``EXACT``.
+    """
+
+    EXACT = "exact"
+    RELAXED = "relaxed"
+    AUTO = "auto"
+
+
+#: AUTO relaxes when at least this share of free cells costs nothing in the last tier
+AUTO_FREE_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -113,10 +133,8 @@ class LcbsConfig:
     pairwise_share: float = 0.25
     #: rectangle reasoning (barrier constraints, Li et al. AAAI 2019; see _rectangle)
     rectangle: bool = True
-    #: relaxed low level: each path is optimal in every tier but the last and has the
-    #: fewest conflicts among those (conflict avoidance ranks above the last tier); the CT
-    #: keeps exact per-agent lower bounds apart from the paths' costs (see ``_tighten``)
-    relaxed: bool = True
+    #: where conflict avoidance ranks in the low level (see ConflictRank)
+    conflict_rank: ConflictRank = ConflictRank.AUTO
     horizon: int | None = None
 
 
@@ -206,7 +224,6 @@ class _Node:
         "total",
         "lbs",
         "lb_total",
-        "tight",
         "groups",
         "pairs",
         "conflicts",
@@ -231,11 +248,9 @@ class _Node:
         self.paths = paths
         self.costs = costs
         self.total = sum(costs)
-        #: per agent a lower bound of its optimal cost under its constraints (<= its cost)
+        #: per agent its optimal cost under its constraints (<= its path's cost)
         self.lbs = lbs
         self.lb_total = sum(lbs)
-        #: the bounds of relaxed paths were made exact (``_tighten``)
-        self.tight = self.lb_total == self.total
         self.groups = groups
         self.pairs = pairs
         self.conflicts = conflicts
@@ -310,8 +325,7 @@ class _Solver:
         self.cid = itertools.count(self.k)
         self.cache: dict[tuple[tuple[int, ...], Side], _Replan | None] = {}
         self.cid_of: dict[tuple[int, Side], int] = {}
-        self.exact_lb: dict[int, int] = {}  #: exact LA* cost per constraint list (cid)
-        self.relax = config.relaxed and env.can_relax
+        self.relax = _relaxes(config.conflict_rank, env, problem)
         self.members_of: dict[tuple[int, ...], dict[int, tuple[int, ...]]] = {}
         self.stats = dict(
             ct_expanded=0,
@@ -347,11 +361,6 @@ class _Solver:
                 current = f
                 self.stats["ct_expanded"] += 1
                 self.budget.check()
-                if not node.tight:
-                    self._tighten(node)
-                    if node.lb_total + node.h > f:
-                        self._push(open_, node)
-                        continue
                 if not node.conflicts:
                     if node.lb_total == node.total:
                         return Status.OPTIMAL, StopReason.SOLVED, node, node.total
@@ -576,17 +585,22 @@ class _Solver:
     ) -> _Replan | None:
         """Replan ``members`` jointly; ``floor``: a known lower bound of a singleton's cost.
 
-        A singleton gets a relaxed path (``LcbsConfig.relaxed``); its bound is the larger of
-        ``floor`` and the path's cost without its last tier (the relaxed search is exact in
-        every other tier). A meta-agent is planned exactly: its bound is its cost.
+        A singleton may get a relaxed path; its bound is then its exact optimum: its cost
+        when that equals ``floor``, else an exact LA* run. A meta-agent is planned exactly.
         """
         if len(members) == 1:
-            sp = self._plan_single(members[0], cons[members[0]], table, self.relax)
+            agent = members[0]
+            sp = self._plan_single(agent, cons[agent], table, self.relax)
             if sp is None:
                 return None
             cost = path_cost(self.env, sp.cells)
-            lb = cost if not self.relax else max(floor, self.env.last_tier_dropped(cost))
-            return _Replan(members, (sp.cells,), cost, min(lb, cost))
+            lb = cost
+            if self.relax and cost > floor:
+                self.stats["bound_searches"] += 1
+                exact = self._plan_single(agent, cons[agent], EMPTY_TABLE, False)
+                assert exact is not None  # the relaxed search found a path, so does this
+                lb = exact.cost
+            return _Replan(members, (sp.cells,), cost, lb)
         self.stats["low_level_searches"] += 1
         res = plan_joint(
             self.env,
@@ -797,7 +811,12 @@ class _Solver:
                 remaining,
                 self.config.pairwise_expansions,
                 # no merging inside: the expansion budget already bounds the sub-search
-                replace(self.config, pairwise=False, merge_threshold=1 << 30),
+                replace(
+                    self.config,
+                    pairwise=False,
+                    merge_threshold=1 << 30,
+                    conflict_rank=ConflictRank.RELAXED if self.relax else ConflictRank.EXACT,
+                ),
                 env=self.env,
                 init_cons=(_relabel(node.cons[a], 0), _relabel(node.cons[b], 1)),
             )
@@ -895,34 +914,7 @@ class _Solver:
             out = self.cid_of[key] = next(self.cid)
         return out
 
-    # -- exact bounds for relaxed paths ---------------------------------------------------
-    def _exact(self, node: _Node, i: int, table: ConflictTable) -> SinglePath:
-        """Exact LA* path of singleton ``i`` under its constraints in ``node``."""
-        self.stats["bound_searches"] += 1
-        sp = self._plan_single(i, node.cons[i], table, False)
-        assert sp is not None  # the relaxed search found a path under the same constraints
-        self.exact_lb[node.cids[i]] = sp.cost
-        return sp
-
-    def _tighten(self, node: _Node) -> None:
-        """Make the bounds of ``node``'s relaxed paths exact (lazily, when it is popped).
-
-        A relaxed path is optimal in every tier but the last, so its bound was the parent's
-        bound or its cost without the last tier; the exact LA* optimum replaces it (cached
-        per constraint list). The paths stay: they are legal, only their costs may exceed
-        the bounds, which ``_settle`` resolves once no conflict is left.
-        """
-        lbs = list(node.lbs)
-        for i in range(self.k):
-            if lbs[i] < node.costs[i]:
-                lb = self.exact_lb.get(node.cids[i])
-                if lb is None:
-                    lb = self._exact(node, i, EMPTY_TABLE).cost
-                lbs[i] = lb
-        node.lbs = tuple(lbs)
-        node.lb_total = sum(lbs)
-        node.tight = True
-
+    # -- returning a node of relaxed paths ------------------------------------------------
     def _settle(self, node: _Node) -> _Node:
         """A conflict-free node whose relaxed paths cost more than their exact bounds.
 
@@ -937,7 +929,9 @@ class _Solver:
             if node.lbs[i] < node.costs[i]:
                 occ.remove(paths[i])
                 others = [paths[j] for j in range(self.k) if j != i]
-                sp = self._exact(node, i, ConflictTable.from_occupancy(occ.copy(), others))
+                table = ConflictTable.from_occupancy(occ.copy(), others)
+                sp = self._plan_single(i, node.cons[i], table, False)
+                assert sp is not None and sp.cost == node.lbs[i]
                 paths[i] = sp.cells
                 occ.add(sp.cells)
         new = tuple(paths)
@@ -1014,3 +1008,16 @@ class _Solver:
             total=cm.to_units(total),
             **common,  # type: ignore[arg-type]
         )
+
+
+def _relaxes(rank: ConflictRank, env: LowLevelEnv, problem: MapfProblem) -> bool:
+    """Does ``rank`` relax the low level on this problem (see :class:`ConflictRank`)?"""
+    if rank is ConflictRank.EXACT or not env.can_relax:
+        return False
+    if rank is ConflictRank.RELAXED:
+        return True
+    free = [c for c, ok in enumerate(problem.grid.passable.ravel()) if ok]
+    if not free:
+        return False
+    zero = sum(1 for c in free if env.last_tier(env.packing.move[c]) == 0)
+    return zero >= AUTO_FREE_SHARE * len(free)

@@ -11,13 +11,14 @@ from hypothesis import strategies as st
 from planner import CostModel, Grid, MapfProblem, Objective, Status, lcbs, validate_plan
 from planner.constraints import AgentConstraints, ConflictTable, Constraint, Kind
 from planner.lastar import EXACT, LowLevelEnv, Ranking, plan_single
-from planner.lcbs import LcbsConfig
+from planner.lcbs import ConflictRank, LcbsConfig
 from planner.meta_agent import path_cost
 from tests.instances import small_instances
 from tests.oracle import oracle_total
 
 LIMIT = 120.0
 #: salp-like layers: a uniform first objective, sparse 0/1 others, so ties abound
+RELAXED = LcbsConfig(conflict_rank=ConflictRank.RELAXED)
 PLATEAU = dict(min_objectives=2, values=(0, 0, 0, 1), uniform_first=True)
 
 
@@ -70,8 +71,13 @@ def test_relaxed_path_keeps_the_prefix_and_has_no_more_conflicts(inst, data):
 @given(small_instances(max_agents=3, **PLATEAU))
 def test_lcbs_relaxed_equals_the_oracle_and_the_exact_low_level(inst):
     problem, order = inst
-    relaxed = lcbs(problem, order, time_limit=LIMIT)
-    exact = lcbs(problem, order, time_limit=LIMIT, config=replace(LcbsConfig(), relaxed=False))
+    relaxed = lcbs(problem, order, time_limit=LIMIT, config=RELAXED)
+    exact = lcbs(
+        problem,
+        order,
+        time_limit=LIMIT,
+        config=replace(LcbsConfig(), conflict_rank=ConflictRank.EXACT),
+    )
     expected = oracle_total(problem, order)
     assert relaxed.status is not Status.TIMEOUT and exact.status is not Status.TIMEOUT
     assert relaxed.status is exact.status
@@ -95,11 +101,30 @@ def test_a_conflict_free_node_with_costlier_relaxed_paths_is_settled_not_returne
     )
     p = MapfProblem(grid, cm, ((2, 1), (1, 1), (4, 1)), ((0, 0), (2, 1), (5, 1)))
     order = (2, 0, 1)
-    res = lcbs(p, order, time_limit=LIMIT)
+    res = lcbs(p, order, time_limit=LIMIT, config=RELAXED)
     assert res.status is Status.OPTIMAL
     assert res.stats.settled_nodes >= 1 and res.stats.bound_searches >= 1
     assert tuple(float(v) for v in res.total) == oracle_total(p, order)
     assert validate_plan(p, res.paths, res.costs) == []
-    exact = lcbs(p, order, config=replace(LcbsConfig(), relaxed=False))
+    exact = lcbs(p, order, config=replace(LcbsConfig(), conflict_rank=ConflictRank.EXACT))
     assert exact.total == res.total
     assert exact.stats.settled_nodes == 0 and exact.stats.bound_searches == 0
+
+
+def test_auto_relaxes_only_where_the_last_tier_is_mostly_free():
+    grid = Grid.from_strings(["..@.@.", "......"])
+    sparse = np.zeros((2, 6))
+    sparse[1, 1:4] = 1
+    cm = CostModel(grid, (Objective("steps", np.ones((2, 6))), Objective("rare", sparse)))
+    p = MapfProblem(grid, cm, ((0, 0), (5, 0), (0, 1)), ((5, 1), (0, 1), (3, 1)))
+    # last tier "rare": zero on 7 of 10 free cells -> relaxed, like RELAXED itself
+    auto, relaxed = lcbs(p, (0, 1)), lcbs(p, (0, 1), config=RELAXED)
+    assert relaxed.stats.bound_searches > 0
+    assert auto.stats == replace(relaxed.stats, seconds=auto.stats.seconds)
+    assert auto.total == relaxed.total
+    # last tier "steps": costs everywhere -> exact, like EXACT itself
+    exact_cfg = LcbsConfig(conflict_rank=ConflictRank.EXACT)
+    auto, exact = lcbs(p, (1, 0)), lcbs(p, (1, 0), config=exact_cfg)
+    assert exact.stats.bound_searches == 0
+    assert auto.stats == replace(exact.stats, seconds=auto.stats.seconds)
+    assert auto.total == exact.total == lcbs(p, (1, 0), config=RELAXED).total
