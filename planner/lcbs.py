@@ -176,6 +176,9 @@ class _Eval:
         return sum(1 for d in self.deltas if d is None or d > 0)
 
 
+#: how many recently expanded CT nodes keep their vertex/edge counts for their children
+OCC_KEPT = 1024
+
 #: sentinel bound for a node that contains a pair with no joint plan
 _INFEASIBLE_PAIR = -1
 
@@ -230,6 +233,8 @@ class _Node:
         "evals",
         "h",
         "occ",
+        "key",
+        "base",
     )
 
     def __init__(
@@ -256,8 +261,13 @@ class _Node:
         self.conflicts = conflicts
         self.evals: list[_Eval] | None = None
         self.h = 0
-        #: vertex/edge counts of all paths, built when the node is expanded, then dropped
+        #: vertex/edge counts of all paths, built when the node is expanded, then handed
+        #: to the solver's bounded store of recent counts (``_Solver.occs``)
         self.occ: Occupancy | None = None
+        self.key = -1  #: identity in ``_Solver.occs``
+        #: (parent's key, (agent, parent's path) per replaced path): how to derive the
+        #: counts from the parent's while those are still stored
+        self.base: tuple[int, tuple[tuple[int, tuple[int, ...]], ...]] | None = None
 
 
 def lcbs(
@@ -325,6 +335,8 @@ class _Solver:
         self.cid = itertools.count(self.k)
         self.cache: dict[tuple[tuple[int, ...], Side], _Replan | None] = {}
         self.cid_of: dict[tuple[int, Side], int] = {}
+        self.nid = itertools.count()
+        self.occs: dict[int, Occupancy] = {}  #: recent nodes' counts by key, oldest first
         self.relax = _relaxes(config.conflict_rank, env, problem)
         self.members_of: dict[tuple[int, ...], dict[int, tuple[int, ...]]] = {}
         self.stats = dict(
@@ -370,13 +382,13 @@ class _Solver:
                 if node.evals is None:
                     ok = self._evaluate(node)
                     if not ok or node.lb_total + node.h > f:
-                        node.occ = None  # a CT node holds no counts while on OPEN
+                        self._store(node)  # a CT node holds no counts while on OPEN
                         if ok:
                             self._push(open_, node)
                         continue  # not ok: some conflict cannot be resolved, empty subtree
                 for child in self._expand(node):
                     self._push(open_, child)
-                node.occ = None
+                self._store(node)
                 current = None
             return Status.INFEASIBLE, StopReason.EXHAUSTED, None, None
         except BudgetExceeded as exc:
@@ -419,9 +431,31 @@ class _Solver:
         groups: tuple[int, ...],
         pairs: dict[tuple[int, int], int],
         conflicts: list[Conflict],
+        costs: tuple[int, ...] | None = None,
     ) -> _Node:
-        costs = tuple(path_cost(self.env, p) for p in paths)
-        return _Node(cons, cids, paths, costs, lbs, groups, pairs, conflicts)
+        """A CT node; ``costs`` are the paths' costs when the caller already has them."""
+        if costs is None:
+            costs = tuple(path_cost(self.env, p) for p in paths)
+        node = _Node(cons, cids, paths, costs, lbs, groups, pairs, conflicts)
+        node.key = next(self.nid)
+        return node
+
+    def _derived(self, node: _Node, parent: _Node, changed: Sequence[int]) -> _Node:
+        """Record that ``node`` differs from ``parent`` only in the paths of ``changed``."""
+        node.base = (parent.key, tuple((i, parent.paths[i]) for i in changed))
+        return node
+
+    def _replaced(
+        self, node: _Node, plan: _Replan
+    ) -> tuple[tuple[tuple[int, ...], ...], tuple[int, ...], tuple[int, ...]]:
+        """``node``'s paths, costs and bounds with ``plan``'s group replaced."""
+        paths, costs, lbs = list(node.paths), list(node.costs), list(node.lbs)
+        single = len(plan.members) == 1
+        for i, p in zip(plan.members, plan.paths, strict=True):
+            paths[i] = p
+            costs[i] = plan.cost if single else path_cost(self.env, p)
+            lbs[i] = plan.lb if single else costs[i]  # a meta-agent is planned exactly
+        return tuple(paths), tuple(costs), tuple(lbs)
 
     def _conflicts(
         self, paths: tuple[tuple[int, ...], ...], groups: tuple[int, ...]
@@ -560,9 +594,30 @@ class _Solver:
         )
 
     def _occ(self, node: _Node) -> Occupancy:
+        """Vertex/edge counts of ``node``'s paths: stored, derived from its parent's, or built.
+
+        Building costs a pass over every path; a child expanded while its parent's counts
+        are still stored pays a dict copy and a pass over its replaced paths instead.
+        """
         if node.occ is None:
-            node.occ = Occupancy.build(node.paths, self.size)
+            occ = self.occs.get(node.key)
+            if occ is None and node.base is not None:
+                parent = self.occs.get(node.base[0])
+                if parent is not None:
+                    occ = parent.copy()
+                    for i, old in node.base[1]:
+                        occ.remove(old)
+                        occ.add(node.paths[i])
+            node.occ = occ if occ is not None else Occupancy.build(node.paths, self.size)
         return node.occ
+
+    def _store(self, node: _Node) -> None:
+        """Keep ``node``'s counts among the most recent ``OCC_KEPT``, and drop its own."""
+        if node.occ is not None:
+            self.occs[node.key] = node.occ
+            node.occ = None
+            if len(self.occs) > OCC_KEPT:
+                del self.occs[next(iter(self.occs))]
 
     def _others(self, node: _Node, members: tuple[int, ...]) -> Occupancy:
         """Counts of every path of ``node`` outside ``members``."""
@@ -872,18 +927,17 @@ class _Solver:
                 # same cost and bound, fewer conflicts: adopt the path, keep the parent's
                 # constraints (and so the parent's bounds)
                 self.stats["bypasses"] += 1
-                return [
-                    _Node(
-                        node.cons,
-                        node.cids,
-                        kid.paths,
-                        kid.costs,
-                        node.lbs,
-                        node.groups,
-                        node.pairs,
-                        kid.conflicts,
-                    )
-                ]
+                adopted = self._make(
+                    node.cons,
+                    node.cids,
+                    kid.paths,
+                    node.lbs,
+                    node.groups,
+                    node.pairs,
+                    kid.conflicts,
+                    kid.costs,
+                )
+                return [self._derived(adopted, node, plan.members)]
             kids.append(kid)
         return kids
 
@@ -895,16 +949,12 @@ class _Solver:
         cons[agent] = _push(cons[agent], side)
         cids = list(node.cids)
         cids[agent] = self._child_cid(node.cids[agent], side)
-        paths = list(node.paths)
-        lbs = list(node.lbs)
-        for i, p in zip(plan.members, plan.paths, strict=True):
-            paths[i] = p
-            lbs[i] = plan.lb if len(plan.members) == 1 else path_cost(self.env, p)
-        new = tuple(paths)
+        new, costs, lbs = self._replaced(node, plan)
         conflicts = self._child_conflicts(
             node.conflicts, new, node.groups, plan.members, self._others(node, plan.members)
         )
-        return self._make(tuple(cons), tuple(cids), new, tuple(lbs), node.groups, pairs, conflicts)
+        kid = self._make(tuple(cons), tuple(cids), new, lbs, node.groups, pairs, conflicts, costs)
+        return self._derived(kid, node, plan.members)
 
     def _child_cid(self, cid: int, side: Side) -> int:
         """Identity of the constraint list ``cid`` plus ``side`` (the same list, one id)."""
@@ -935,16 +985,9 @@ class _Solver:
                 paths[i] = sp.cells
                 occ.add(sp.cells)
         new = tuple(paths)
-        lbs = tuple(path_cost(self.env, p) for p in new)
-        return self._make(
-            node.cons,
-            node.cids,
-            new,
-            lbs,
-            node.groups,
-            node.pairs,
-            self._conflicts(new, node.groups),
-        )
+        lbs = tuple(path_cost(self.env, p) for p in new)  # all exact now
+        conflicts = self._conflicts(new, node.groups)
+        return self._make(node.cons, node.cids, new, lbs, node.groups, node.pairs, conflicts, lbs)
 
     def _merge(self, node: _Node, ga: int, gb: int) -> _Node | None:
         """Merge groups ``ga`` and ``gb`` into one meta-agent and replan it jointly."""
@@ -962,14 +1005,11 @@ class _Solver:
         plan = self._plan_group(members, node.cons, self._table(node, members))
         if plan is None:  # no joint plan under these constraints: the subtree is empty
             return None
-        paths = list(node.paths)
-        lbs = list(node.lbs)
-        for i, p in zip(plan.members, plan.paths, strict=True):
-            paths[i] = p
-            lbs[i] = path_cost(self.env, p)  # planned exactly
+        paths, costs, lbs = self._replaced(node, plan)
         occ = self._others(node, members)
-        conflicts = self._child_conflicts(node.conflicts, tuple(paths), groups, members, occ)
-        return self._make(node.cons, node.cids, tuple(paths), tuple(lbs), groups, pairs, conflicts)
+        conflicts = self._child_conflicts(node.conflicts, paths, groups, members, occ)
+        merged = self._make(node.cons, node.cids, paths, lbs, groups, pairs, conflicts, costs)
+        return self._derived(merged, node, members)
 
     # -- result ---------------------------------------------------------------------------
     def _result(
