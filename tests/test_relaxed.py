@@ -64,7 +64,7 @@ def test_relaxed_path_keeps_the_prefix_and_has_no_more_conflicts(inst, data):
     assert relaxed.cells[0] == starts[0] and relaxed.cells[-1] == goals[0]
     end = len(relaxed.cells) - 1
     for c in cons:  # the relaxed path obeys the constraints (parked at its goal after)
-        assert relaxed.cells[min(c.t, end)] != c.v or (c.t > end and not ac.may_finish(c.v, end))
+        assert relaxed.cells[min(c.t, end)] != c.v
 
 
 @settings(max_examples=100)
