@@ -82,7 +82,7 @@ from planner.constraints import (
 )
 from planner.errors import InvalidProblem
 from planner.lastar import LowLevelEnv, SinglePath, plan_single
-from planner.meta_agent import path_cost, plan_joint
+from planner.meta_agent import GroupIndex, path_cost, plan_joint
 from planner.problem import MapfProblem
 from planner.result import PlanResult, SearchStats, Status, StopReason
 
@@ -338,7 +338,7 @@ class _Solver:
         self.nid = itertools.count()
         self.occs: dict[int, Occupancy] = {}  #: recent nodes' counts by key, oldest first
         self.relax = _relaxes(config.conflict_rank, env, problem)
-        self.members_of: dict[tuple[int, ...], dict[int, tuple[int, ...]]] = {}
+        self.group_index = GroupIndex()
         self.stats = dict(
             ct_expanded=0,
             ct_generated=0,
@@ -561,16 +561,6 @@ class _Solver:
                         out.append(Conflict(Kind.RANGE, b, o, t, goal))
         return out
 
-    def _members(self, groups: tuple[int, ...], gid: int) -> tuple[int, ...]:
-        table = self.members_of.get(groups)
-        if table is None:
-            acc: dict[int, list[int]] = {}
-            for i, g in enumerate(groups):
-                acc.setdefault(g, []).append(i)
-            table = {g: tuple(m) for g, m in acc.items()}
-            self.members_of[groups] = table
-        return table[gid]
-
     # -- low level ------------------------------------------------------------------------
     def _compiled(self, agent: int, cl: ConsList) -> AgentConstraints:
         items = []
@@ -674,7 +664,7 @@ class _Solver:
     def _replan(self, node: _Node, side: Side) -> _Replan | None:
         """Replan the group of the agent of ``side`` with ``side`` added (cached)."""
         agent = side[0].agent
-        members = self._members(node.groups, node.groups[agent])
+        members = self.group_index.members(node.groups, node.groups[agent])
         key = (tuple(node.cids[i] for i in members), side)
         if key in self.cache:
             return self.cache[key]
@@ -756,12 +746,6 @@ class _Solver:
                 return (s_top, s_left) if top == a else (s_left, s_top)
         return None
 
-    def _group_cost(self, node: _Node, gid: int) -> int:
-        return sum(node.costs[i] for i in self._members(node.groups, gid))
-
-    def _group_lb(self, node: _Node, gid: int) -> int:
-        return sum(node.lbs[i] for i in self._members(node.groups, gid))
-
     def _evaluate(self, node: _Node) -> bool:
         """Classify conflicts by replanning each side; set the lower bound ``node.h``.
 
@@ -797,14 +781,15 @@ class _Solver:
         plans = (self._replan(node, cons[0]), self._replan(node, cons[1]))
         if plans[0] is None and plans[1] is None:
             return None
-        deltas = tuple(
-            None if p is None else p.cost - self._group_cost(node, node.groups[side[0].agent])
-            for p, side in zip(plans, cons, strict=True)
-        )
-        bounds = tuple(
-            None if p is None else p.lb - self._group_lb(node, node.groups[side[0].agent])
-            for p, side in zip(plans, cons, strict=True)
-        )
+        deltas: list[int | None] = []
+        bounds: list[int | None] = []
+        for p in plans:
+            if p is None:
+                deltas.append(None)
+                bounds.append(None)
+            else:  # p.members is the replanned group, the same in the node
+                deltas.append(p.cost - sum(node.costs[i] for i in p.members))
+                bounds.append(p.lb - sum(node.lbs[i] for i in p.members))
         return _Eval(c, cons, plans, (deltas[0], deltas[1]), (bounds[0], bounds[1]), rectangle)
 
     def _matching_bound(self, node: _Node, evals: list[_Eval]) -> int:
@@ -1001,7 +986,7 @@ class _Solver:
             if x2 != y2:
                 key = (min(x2, y2), max(x2, y2))
                 pairs[key] = pairs.get(key, 0) + n
-        members = self._members(groups, new)
+        members = self.group_index.members(groups, new)
         plan = self._plan_group(members, node.cons, self._table(node, members))
         if plan is None:  # no joint plan under these constraints: the subtree is empty
             return None

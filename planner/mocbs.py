@@ -98,6 +98,7 @@ from planner.costs import HEADROOM_BITS, CostModel, LexOrder, Number
 from planner.errors import InvalidProblem
 from planner.grid import XY
 from planner.lastar import CHECK_EVERY, backward_dijkstra
+from planner.meta_agent import GroupIndex
 from planner.problem import MapfProblem
 from planner.result import PlanResult, SearchStats, Status, StopReason
 
@@ -657,7 +658,7 @@ class _Search:
         self.k = problem.num_agents
         self.cache: dict[tuple[tuple[int, ...], tuple[tuple[Constraint, ...], ...]], GroupPlans]
         self.cache = {}
-        self.members_of: dict[tuple[int, ...], dict[int, tuple[int, ...]]] = {}
+        self.group_index = GroupIndex()
         #: splits so far, in the whole tree, between two groups (by their member tuples)
         self.splits: dict[tuple[tuple[int, ...], tuple[int, ...]], int] = {}
         self.seq = itertools.count()
@@ -667,16 +668,6 @@ class _Search:
 
     def key(self, vec: Vec) -> Vec:
         return tuple(vec[i] for i in self.order.ranks)
-
-    def members(self, groups: tuple[int, ...], gid: int) -> tuple[int, ...]:
-        table = self.members_of.get(groups)
-        if table is None:
-            acc: dict[int, list[int]] = {}
-            for i, g in enumerate(groups):
-                acc.setdefault(g, []).append(i)
-            table = {g: tuple(m) for g, m in acc.items()}
-            self.members_of[groups] = table
-        return table[gid]
 
     def pareto(self, agent: int, cons: tuple[Constraint, ...]) -> list[tuple[Vec, tuple[int, ...]]]:
         """One agent's Pareto-optimal paths under ``cons`` (cached)."""
@@ -751,7 +742,10 @@ class _Search:
         """Split ``node`` on ``split`` or, past the merge threshold, merge its two groups."""
         ga, gb = node.groups[split[0].agent], node.groups[split[1].agent]
         assert ga != gb, "a meta-agent's plan is internally conflict-free"
-        pair = (self.members(node.groups, min(ga, gb)), self.members(node.groups, max(ga, gb)))
+        pair = (
+            self.group_index.members(node.groups, min(ga, gb)),
+            self.group_index.members(node.groups, max(ga, gb)),
+        )
         seen = self.splits.get(pair, 0)
         if seen + 1 < self.merge_threshold:
             self.splits[pair] = seen + 1
@@ -760,13 +754,13 @@ class _Search:
                 cons, origin = list(node.cons), list(node.origin)
                 cons[a] = (*cons[a], con)
                 origin[a] = (*origin[a], other)
-                members = self.members(node.groups, node.groups[a])
+                members = self.group_index.members(node.groups, node.groups[a])
                 yield from self.replace(node, members, tuple(cons), tuple(origin), node.groups)
             return
         self.stats["merges"] += 1
         new = min(ga, gb)
         groups = tuple(new if g in (ga, gb) else g for g in node.groups)
-        members = self.members(groups, new)
+        members = self.group_index.members(groups, new)
         # MA-CBS: constraints between the merged agents become internal and are dropped (a
         # plan that satisfies a node's constraints satisfies fewer, so every plan the node
         # covers is still covered, and the smaller horizon makes merges on different
