@@ -14,6 +14,8 @@ import itertools
 from collections.abc import Iterator
 
 from planner.problem import MapfProblem
+from planner.result import PlanResult, Status
+from planner.validate import validate_plan
 
 State = tuple[tuple[tuple[int, int], ...], int]  #: (positions, parked mask)
 
@@ -109,3 +111,15 @@ def oracle_total(problem: MapfProblem, order: tuple[int, ...]) -> tuple[float, .
                     dist[ns] = kd
                     heapq.heappush(heap, (kd, next(cnt), ns, nvec))
     return None
+
+
+def assert_oracle_optimum(problem: MapfProblem, order: tuple[int, ...], res: PlanResult) -> None:
+    """``res`` is what the oracle proves: infeasible, or optimal, valid, with its total."""
+    expected = oracle_total(problem, order)
+    assert res.status is not Status.TIMEOUT, res.stats
+    if expected is None:
+        assert res.status is Status.INFEASIBLE
+        return
+    assert res.status is Status.OPTIMAL
+    assert validate_plan(problem, res.paths, res.costs) == []
+    assert tuple(float(v) for v in res.total) == expected

@@ -7,21 +7,14 @@ from hypothesis import given, settings
 
 from planner import CostModel, Grid, MapfProblem, Objective, Status, cbs, lcbs, validate_plan
 from tests.instances import small_instances
-from tests.oracle import oracle_total
+from tests.oracle import assert_oracle_optimum, oracle_total
 
 LIMIT = 120.0
 
 
 def _check(problem, order):
     res = lcbs(problem, order, time_limit=LIMIT)
-    expected = oracle_total(problem, order)
-    assert res.status is not Status.TIMEOUT, res.stats
-    if expected is None:
-        assert res.status is Status.INFEASIBLE
-        return res
-    assert res.status is Status.OPTIMAL
-    assert validate_plan(problem, res.paths, res.costs) == []
-    assert tuple(float(v) for v in res.total) == expected
+    assert_oracle_optimum(problem, order, res)
     return res
 
 

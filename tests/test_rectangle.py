@@ -14,9 +14,9 @@ import numpy as np
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from planner import CostModel, Grid, MapfProblem, Objective, Status, lcbs, validate_plan
+from planner import CostModel, Grid, MapfProblem, Objective, lcbs
 from planner.constraints import Kind
-from tests.oracle import oracle_total
+from tests.oracle import assert_oracle_optimum
 
 L = sys.modules["planner.lcbs"]
 
@@ -116,10 +116,4 @@ def test_lcbs_splitting_by_every_rectangle_stays_optimal(inst):
         res = lcbs(problem, order, time_limit=60)
     finally:
         L._prefer = saved
-    expected = oracle_total(problem, order)
-    if expected is None:
-        assert res.status is Status.INFEASIBLE
-        return
-    assert res.status is Status.OPTIMAL
-    assert validate_plan(problem, res.paths, res.costs) == []
-    assert tuple(float(x) for x in res.total) == expected
+    assert_oracle_optimum(problem, order, res)

@@ -8,13 +8,13 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner import CostModel, Grid, MapfProblem, Objective, Status, lcbs, validate_plan
+from planner import CostModel, Grid, MapfProblem, Objective, Status, lcbs
 from planner.constraints import AgentConstraints, ConflictTable, Constraint, Kind
 from planner.lastar import EXACT, LowLevelEnv, Ranking, plan_single
 from planner.lcbs import ConflictRank, LcbsConfig
 from planner.meta_agent import path_cost
 from tests.instances import small_instances
-from tests.oracle import oracle_total
+from tests.oracle import assert_oracle_optimum
 
 LIMIT = 120.0
 #: salp-like layers: a uniform first objective, sparse 0/1 others, so ties abound
@@ -78,15 +78,8 @@ def test_lcbs_relaxed_equals_the_oracle_and_the_exact_low_level(inst):
         time_limit=LIMIT,
         config=replace(LcbsConfig(), conflict_rank=ConflictRank.EXACT),
     )
-    expected = oracle_total(problem, order)
-    assert relaxed.status is not Status.TIMEOUT and exact.status is not Status.TIMEOUT
+    assert_oracle_optimum(problem, order, relaxed)
     assert relaxed.status is exact.status
-    if expected is None:
-        assert relaxed.status is Status.INFEASIBLE
-        return
-    assert relaxed.status is Status.OPTIMAL
-    assert validate_plan(problem, relaxed.paths, relaxed.costs) == []
-    assert tuple(float(v) for v in relaxed.total) == expected
     assert relaxed.total == exact.total
 
 
@@ -104,8 +97,7 @@ def test_a_conflict_free_node_with_costlier_relaxed_paths_is_settled_not_returne
     res = lcbs(p, order, time_limit=LIMIT, config=RELAXED)
     assert res.status is Status.OPTIMAL
     assert res.stats.settled_nodes >= 1 and res.stats.bound_searches >= 1
-    assert tuple(float(v) for v in res.total) == oracle_total(p, order)
-    assert validate_plan(p, res.paths, res.costs) == []
+    assert_oracle_optimum(p, order, res)
     exact = lcbs(p, order, config=replace(LcbsConfig(), conflict_rank=ConflictRank.EXACT))
     assert exact.total == res.total
     assert exact.stats.settled_nodes == 0 and exact.stats.bound_searches == 0
