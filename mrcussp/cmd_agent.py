@@ -86,7 +86,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     world = p.add_mutually_exclusive_group(
         required=_env("world") is None and _env("true_context") is None
     )
-    _option(world, "--world", "world file: {true_context, seed, slip}", type=Path)
+    _option(world, "--world", "world file: {true_context, seed, slip, accuracy}", type=Path)
     _option(world, "--true-context", "the true context of the simulated world")
     _option(p, "--seed", "motion-noise seed (with --true-context)", "0", type=int)
     _option(p, "--slip", "slip probability (default: domain)", type=float)

@@ -58,7 +58,7 @@ from planner.domain import Domain
 from planner.errors import InvalidProblem
 from planner.grid import XY, Grid
 from planner.lcbs import LcbsConfig, cbs, lcbs
-from planner.observation import bayes_update, decided, shannon_entropy, team_likelihood
+from planner.observation import bayes_update, shannon_entropy, stage1_done, team_likelihood
 from planner.problem import MapfProblem
 from planner.result import PlanResult, Status
 from planner.validate import recompute_quantised
@@ -332,7 +332,7 @@ def run_inference(
     reread: set[int] = set()  #: noisy: targeted again with its team already in place
 
     def finished() -> bool:
-        return decided(belief, lim.delta) if noisy else entropy(belief) == 0
+        return stage1_done(belief, lim.delta, noisy)
 
     def sense(t: int) -> bool:
         nonlocal belief, occupied

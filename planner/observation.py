@@ -272,6 +272,17 @@ def decided(belief: Belief, delta: float) -> bool:
     return max(belief.probs) >= 1.0 - delta
 
 
+def stage1_done(belief: Belief, delta: float, noisy: bool) -> bool:
+    """Stage 1's stop rule: the paper's ``H(b) = 0``, or under noise :func:`decided`.
+
+    >>> stage1_done(Belief(("a", "b"), (0.995, 0.005)), 0.01, noisy=False)
+    False
+    >>> stage1_done(Belief(("a", "b"), (0.995, 0.005)), 0.01, noisy=True)
+    True
+    """
+    return decided(belief, delta) if noisy else belief.collapsed
+
+
 def expected_information_gain(belief: Belief, model: ObservationModel) -> float:
     """``H(b) - E_omega[H(b' | omega)]`` in bits, the reading drawn from ``P(omega | b)``.
 

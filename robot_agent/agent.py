@@ -6,7 +6,9 @@ driving cell to cell at ``speed`` cells per second, with the domain's seeded sli
 (:class:`robot_agent.world.World`), and publishes its pose at ``rate`` Hz. It announces a
 liveliness token, reports its plan progress (:class:`schemas.missions.AgentStatus`) on
 every change and at 2 Hz, and when the service asks its team to sense at a landmark it
-answers with the world's joint observation, but only if it stands on one of its slots.
+answers with its own raw reading (:meth:`robot_agent.world.World.read`: the world's joint
+observation, or under noise a reading drawn from the landmark's model with the robot's own
+seeded stream), but only if it stands on one of its slots.
 
 Every plan is checked before it is followed (:func:`robot_agent.session.plan_problem`):
 one that names another mission or robot, does not start where the robot is, leaves the
@@ -285,7 +287,7 @@ class Agent:
                 seq=self._next_seq(),
                 landmark=msg.landmark,
                 robots=list(msg.robots),
-                observation=self.world.observe(msg.landmark),
+                observation=self.world.read(msg.landmark, self.robot, msg.accuracy),
                 step=msg.step,
             )
             self.pub_obs.put(obs.model_dump_json())

@@ -3,8 +3,16 @@
 It lives on the agent side only. The service never sees the true context: it learns it from
 the observations the agents publish when a team stands on a landmark's slots.
 
-A world file is JSON: ``{"true_context": "nominal", "seed": 0, "slip": 0.1}`` (``slip``
-optional: default the domain's motion model).
+A world file is JSON: ``{"true_context": "nominal", "seed": 0, "slip": 0.1, "accuracy":
+0.9}`` (``slip`` optional: default the domain's motion model; ``accuracy`` optional: the
+sensors' symmetric accuracy, default the mission's, see :meth:`World.read`).
+
+Noisy sensing (issue 15): each robot reads a member of the landmark's observation set drawn
+from ``P(omega | c*)`` (:meth:`planner.observation.ObservationModel.sample`), with a random
+stream of its own, seeded by the world's seed and the robot id (apart from its motion
+stream), so a run is reproducible. The agent reports that raw reading; the service fuses
+the team's readings. With an exact model the reading is the paper's noise-free member and
+no random number is drawn.
 
 Slips are collision-safe: the agent knows every robot's path of the plan in flight (the
 service's :class:`schemas.missions.JointPlan`), and :class:`SlipGuard` lets a robot slip
@@ -82,6 +90,8 @@ class World:
     true_context: str
     seed: int = 0
     slip: float | None = None
+    #: the sensors' symmetric accuracy; ``None``: the mission's (or the domain's own model)
+    accuracy: float | None = None
 
     def __post_init__(self) -> None:
         self.domain.order_of(self.true_context)  # raises on an unknown context
@@ -89,20 +99,59 @@ class World:
             self.slip = self.domain.slip
         if not 0.0 <= self.slip < 1.0:
             raise ValueError(f"slip must be in [0, 1), got {self.slip}")
+        if self.accuracy is not None and not 0.0 < self.accuracy <= 1.0:
+            raise ValueError(f"accuracy must be in (0, 1], got {self.accuracy}")
+        self._sensing: dict[str, random.Random] = {}
+        self._models: dict[float | None, Domain] = {None: self.domain}
 
     @classmethod
     def from_file(cls, domain: Domain, path: str | Path) -> World:
         obj = json.loads(Path(path).read_text())
-        return cls(domain, str(obj["true_context"]), int(obj.get("seed", 0)), obj.get("slip"))
+        acc = obj.get("accuracy")
+        return cls(
+            domain,
+            str(obj["true_context"]),
+            int(obj.get("seed", 0)),
+            obj.get("slip"),
+            None if acc is None else float(acc),
+        )
 
     def rng(self, robot: str) -> random.Random:
         """The robot's own motion-noise stream (deterministic in seed and id)."""
         return random.Random(f"{self.seed}:{robot}")
 
+    def sensing_rng(self, robot: str) -> random.Random:
+        """The robot's own sensing-noise stream (deterministic in seed and id; one per
+        robot for the world's life, so its k-th reading is fixed by the seed)."""
+        rng = self._sensing.get(robot)
+        if rng is None:
+            rng = self._sensing[robot] = random.Random(f"{self.seed}:{robot}:sense")
+        return rng
+
     def observe(self, landmark: str) -> str:
         """The joint observation at ``landmark`` under the true context (a member name)."""
         i = self.domain.landmark_index(landmark)
         return member_name(self.domain.observation(i, self.true_context))
+
+    def read(self, landmark: str, robot: str, accuracy: float | None = None) -> str:
+        """Robot ``robot``'s raw reading at ``landmark`` (a member name).
+
+        The model is the domain's with this world's accuracy if it has one, else with
+        ``accuracy`` (the mission's, from the sense request), else the domain's own
+        (:meth:`planner.domain.Domain.observation_model`). An exact model gives
+        :meth:`observe`, drawing nothing; a noisy one draws from ``P(omega | c*)`` with
+        :meth:`sensing_rng`.
+        """
+        acc = self.accuracy if self.accuracy is not None else accuracy
+        dom = self._models.get(acc)
+        if dom is None:
+            dom = self._models[acc] = self.domain.with_accuracy(acc)
+        i = dom.landmark_index(landmark)
+        model = dom.observation_model(i)
+        if model.noise_free:
+            return self.observe(landmark)
+        j = model.sample(self.true_context, self.sensing_rng(robot))
+        return member_name(model.members[j])
 
     def move(
         self, u: XY, v: XY, rng: random.Random, safe: Callable[[XY], bool] | None = None

@@ -86,7 +86,25 @@ class BeliefUpdate(_Message):
     step: Annotated[int, Field(ge=0)]
     cause: Observation | None = None
     collapsed: bool = False
-    context: Name | None = Field(default=None, description="the inferred context once collapsed")
+    context: Name | None = Field(
+        default=None, description="the inferred context once collapsed (or, noisy, decided)"
+    )
+    shannon_entropy: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
+        default=0.0, description="Shannon entropy of the belief, in bits"
+    )
+    error_probability: Probability = Field(
+        default=0.0, description="probability that the most likely context is not the true one"
+    )
+    decided: bool = Field(
+        default=False,
+        description="stage 1's stop rule holds: collapsed, or (noisy landmarks) the most"
+        " probable context reached 1 - delta",
+    )
+    readings: dict[Name, Name] | None = Field(
+        default=None,
+        description="noisy landmarks: each team robot's own reading (robot -> member name),"
+        " all fused by Bayes' rule; null for the paper's exact observations",
+    )
 
 
 class PlanAssignment(_Message):

@@ -29,7 +29,8 @@ from schemas.common import (
     rename_deprecated,
 )
 from schemas.domain import DomainRef
-from schemas.messages import KEY_PREFIX, Phase, PlanPhase, Stamp, _Message
+from schemas.infer import Accuracy, Delta
+from schemas.messages import KEY_PREFIX, Phase, PlanPhase, Probability, Stamp, _Message
 
 RobotTopic = Literal["pose", "observation", "heartbeat", "plan", "status", "alive"]
 MissionTopic = Literal["belief", "plan", "sense", "status"]
@@ -112,6 +113,12 @@ class SenseRequest(_Message):
     landmark: Name
     robots: Annotated[list[Name], Field(min_length=1)]
     step: Annotated[int, Field(ge=0)]
+    accuracy: Accuracy | None = Field(
+        default=None,
+        description="the mission's symmetric accuracy (its MissionRequest.accuracy): the"
+        " agents' simulated sensors read with it unless their world file sets its own; null:"
+        " the domain's own observation model",
+    )
 
 
 class JointPlan(_Message):
@@ -159,6 +166,18 @@ class MissionRequest(Model):
         description="the context the agents' world simulators use, for the report only: the"
         " service never reads it while planning; it learns the context from observations",
     )
+    accuracy: Accuracy | None = Field(
+        default=None,
+        description="noisy observations (issue 15): every landmark with two or more"
+        " observation members is read by each robot with this symmetric accuracy (the true"
+        " member with probability p, the others evenly), replacing the domain's own 'noise';"
+        " the team's readings are fused by Bayes' rule. Default: the domain as is",
+    )
+    delta: Delta = Field(
+        default=0.01,
+        description="noisy domains: stage 1 is decided once the most probable context reaches"
+        " 1 - delta (ignored when every observation is exact: the paper stops at H = 0)",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -202,7 +221,22 @@ class MissionInfo(Model):
     inferred_context: str | None
     order: list[str] | None
     collapse_step: int | None
-    observed: list[str]
+    observed: list[str] = Field(
+        description="landmarks sensed, in order (a noisy landmark may appear more than once)"
+    )
+    shannon_entropy: Annotated[float, Field(ge=0)] = Field(
+        default=0.0, description="Shannon entropy of the belief, in bits"
+    )
+    error_probability: Probability = Field(
+        default=0.0, description="probability that the most likely context is not the true one"
+    )
+    decided: bool = Field(
+        default=False,
+        description="stage 1's stop rule holds: H = 0, or under noise the most probable"
+        " context reached 1 - delta",
+    )
+    accuracy: float | None = Field(default=None, description="the request's accuracy")
+    delta: float = Field(default=0.01, description="the request's delta")
     robots: list[RobotInfo]
     lost: list[str]
     replans: int

@@ -50,9 +50,14 @@ def inference_round(
     failed: list[str],
     round_no: int,
     time_limit: float,
+    accuracy: float | None = None,
     max_expansions: int = 2_000_000,
 ) -> dict[str, Any]:
     """The next stage-1 round for the robots at ``positions`` (the live ones, in order).
+
+    ``accuracy``: the mission's (:meth:`planner.domain.Domain.with_accuracy`; the policies
+    then rank landmarks under noise). A noisy mission passes no ``observed`` landmarks: a
+    second reading is new evidence.
 
     Returns ``{"status": "plan", "targets", "landmarks", "paths", "failed"}``, or
     ``{"status": "none", "failed"}`` when the policy has nothing useful to do, or
@@ -66,7 +71,7 @@ def inference_round(
     from planner.executor import InferenceState, default_search_config, plan_moves
     from planner.result import Status
 
-    dom = _domain(domain_name)
+    dom = _domain(domain_name).with_accuracy(accuracy)
     pos = tuple((int(x), int(y)) for x, y in positions)
     policy = make_policy(algorithm, dom, len(pos))
     belief = Belief(dom.context_names, tuple(probs))

@@ -5,7 +5,9 @@ rounds (docs/missions.md):
    one collision-free joint plan of the live robots to their slots
    (:func:`service.missions_worker.inference_round`). Stage 2, once the belief collapsed:
    LCBS from where the robots stand to their goals under the inferred context's order
-   (speculatively solved ahead: :mod:`service.missions.speculation`).
+   (speculatively solved ahead: :mod:`service.missions.speculation`). Stage 1 ends when
+   the belief collapses, or on a noisy domain when the most probable context reaches
+   ``1 - delta`` (:meth:`~service.missions.mission.MissionBase.settled`).
 2. **Dispatch**, 3. **Wait**, 4. **Sense**: :mod:`service.missions.execution`.
 
 A robot whose liveliness token disappears (killed, or hung past its lease) or that makes no
@@ -24,7 +26,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from planner.belief import entropy, entropy_reduction
+from planner.belief import entropy_reduction
+from planner.observation import expected_information_gain
 from schemas.messages import Phase
 from schemas.missions import TERMINAL, MissionStatus, MissionStatusMessage, mission_key
 from service import missions_worker as mw
@@ -123,7 +126,7 @@ class Mission(Execution):
 
     async def _inference_round(self, live: list[str]) -> None:
         st = self.st
-        if entropy(self.b) == 0:
+        if self.settled():
             self._collapse()
             if not self._spec_fits():
                 await self.persist()
@@ -140,10 +143,11 @@ class Mission(Execution):
             st.algorithm,
             [self.cell(r) for r in live],
             list(st.belief),
-            list(st.observed),
+            [] if self.noisy else list(st.observed),  # noisy: a landmark may be read again
             list(st.failed),
             st.rounds,
             self.ctx.config.time_limit,
+            st.accuracy,
         )
         st.failed = list(res.get("failed", []))
         if res["status"] == "timeout":
@@ -209,8 +213,8 @@ class Mission(Execution):
         """Why stage 1 cannot go on, when it is the team size; ``None`` otherwise."""
         need = [
             (lm.name, lm.team_size)
-            for lm in self.dom.landmarks
-            if lm.name not in self.st.observed and entropy_reduction(self.b, lm.observations) > EPS
+            for i, lm in enumerate(self.dom.landmarks)
+            if self._informative(i)
         ]
         if not need or any(k <= n_live for _, k in need):
             return None
@@ -222,6 +226,14 @@ class Mission(Execution):
             f" (lost: {lost}); belief still on {support}"
         )
 
+    def _informative(self, i: int) -> bool:
+        """Landmark ``i`` could still change the belief (under noise: expected information
+        gain in bits, a landmark read before included; else the paper's reduction)."""
+        lm = self.dom.landmarks[i]
+        if self.noisy:
+            return expected_information_gain(self.b, self.dom.observation_model(i)) > EPS
+        return lm.name not in self.st.observed and entropy_reduction(self.b, lm.observations) > EPS
+
     def _to_stage2_undetermined(self, why: str) -> None:
         self.st.undetermined = True
         self.st.inferred = self.b.most_likely()
@@ -231,17 +243,28 @@ class Mission(Execution):
         self._start_stage2()
 
     def _collapse(self) -> None:
+        """Stage 1 is done: ``collapsed`` (the paper's ``H = 0``) or, under noise,
+        ``decided`` with the posterior, the decision's error probability and the number of
+        observations it took."""
         st = self.st
         st.inferred = self.b.most_likely()
         st.collapse_step = st.step
-        self.emit(
-            "collapsed",
-            {
-                "context": st.inferred,
-                "order": list(self.dom.order_names(st.inferred)),
-                "step": st.step,
-            },
-        )
+        order = list(self.dom.order_names(st.inferred))
+        if self.noisy:
+            self.emit(
+                "decided",
+                {
+                    "context": st.inferred,
+                    "order": order,
+                    "posterior": self.belief_dict(),
+                    "error_probability": self.error_probability(),
+                    "delta": st.delta,
+                    "observations": len(st.observed),
+                    "step": st.step,
+                },
+            )
+        else:
+            self.emit("collapsed", {"context": st.inferred, "order": order, "step": st.step})
         self._start_stage2()
 
     def _start_stage2(self) -> None:

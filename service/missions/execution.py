@@ -7,6 +7,14 @@ the others' cells with it). The wait ends when every live robot of the plan repo
 ``done`` or ``deviated``; a robot that makes no progress in time is lost. Sensing asks each
 team whose landmark's slots are all held to observe, and fuses the answer when every member
 agrees (Eq. 1): persisted first, then published as a :class:`schemas.messages.BeliefUpdate`.
+
+Noisy landmarks (issue 15, :mod:`planner.observation`): every robot of the team reports its
+own raw reading; readings are independent given the context, so the team's likelihood is
+the product of the robots' (:func:`~planner.observation.team_likelihood`) and the belief is
+updated by Bayes' rule (:func:`~planner.observation.bayes_update`). A robot whose reading
+disagrees with its team's is evidence, not an inconsistency; a landmark may be sensed
+again. Readings with likelihood 0 under every context the belief allows (possible only
+with a confusion matrix holding zeros) change nothing: a ``sense_skipped`` event says so.
 """
 
 from __future__ import annotations
@@ -15,8 +23,10 @@ import json
 import time
 from collections.abc import Callable
 
-from planner.belief import entropy, update
-from schemas.messages import BeliefUpdate, PlanAssignment, PlanPhase
+from planner.belief import Belief, entropy, update
+from planner.errors import InvalidProblem
+from planner.observation import bayes_update, shannon_entropy, team_likelihood
+from schemas.messages import BeliefUpdate, Observation, PlanAssignment, PlanPhase
 from schemas.messages import key as msg_key
 from schemas.missions import AgentState, Phase, SenseRequest, member_name, mission_key
 from service.missions.speculation import Speculation
@@ -143,8 +153,9 @@ class Execution(Speculation):
             cur.recorded = True
         if cur.phase == Phase.INFERENCE:
             await self._sense(cur)
-            if entropy(self.b) != 0:
-                self._drop_speculation("the belief did not collapse")
+            if not self.settled():
+                why = "the belief is not decided" if self.noisy else "the belief did not collapse"
+                self._drop_speculation(why)
         self.st.current = None
         if not self._spec_fits():  # else the speculative dispatch, at once, persists it all
             await self.persist()
@@ -201,11 +212,14 @@ class Execution(Speculation):
 
     async def _sense(self, cur: CurrentPlan) -> None:
         for t in cur.teams:
-            if t.landmark not in self.st.observed and await self._sense_team(t.landmark):
+            # under noise a second reading is new evidence: a landmark may be sensed again
+            fresh = self.noisy or t.landmark not in self.st.observed
+            if fresh and await self._sense_team(t.landmark):
                 break
 
     async def _sense_team(self, name: str) -> bool:
-        """Ask the team on ``name``'s slots to observe; ``True`` when the belief collapsed."""
+        """Ask the team on ``name``'s slots to observe; ``True`` when stage 1 is done
+        (:meth:`settled`: collapsed, or under noise decided)."""
         st = self.st
         lm = self.dom.landmarks[self.dom.landmark_index(name)]
         on = {
@@ -220,7 +234,12 @@ class Execution(Speculation):
         team = sorted(on, key=st.robots.index)
         self.answers[name] = {}
         req = SenseRequest(
-            mission=self.id, stamp=time.time(), landmark=name, robots=team, step=st.step
+            mission=self.id,
+            stamp=time.time(),
+            landmark=name,
+            robots=team,
+            step=st.step,
+            accuracy=st.accuracy,
         )
         self.ctx.hub.put(mission_key(self.id, "sense"), req.model_dump_json())
 
@@ -233,19 +252,70 @@ class Execution(Speculation):
         if any(r in st.lost for r in team) or set(got) != set(team):
             self._skip(name, "not every member answered")
             return False
-        seen = {o.observation for o in got.values()}
-        members = {member_name(m): m for m in lm.observations}
-        if len(seen) != 1 or next(iter(seen)) not in members:
-            self._skip(name, f"inconsistent answers {sorted(seen)}")
-            return False
-        obs_name = next(iter(seen))
         first = min(got.values(), key=lambda o: o.stamp)
         cause = first.model_copy(update={"robots": team, "step": st.step})
-        st.belief = list(update(self.b, members[obs_name]).probs)
+        if self.noisy:
+            fused = self._fuse(name, team, got)
+            if fused is None:
+                return False
+            nb, obs_name, readings = fused
+        else:
+            seen = {o.observation for o in got.values()}
+            members = {member_name(m): m for m in lm.observations}
+            if len(seen) != 1 or next(iter(seen)) not in members:
+                self._skip(name, f"inconsistent answers {sorted(seen)}")
+                return False
+            obs_name = next(iter(seen))
+            nb, readings = update(self.b, members[obs_name]), None
+        st.belief = list(nb.probs)
         st.observed.append(name)
         await self.persist()  # persisted before anyone is told
+        return self._tell(name, team, obs_name, readings, cause)
+
+    def _fuse(
+        self, name: str, team: list[str], got: dict[str, Observation]
+    ) -> tuple[Belief, str, dict[str, str]] | None:
+        """Under noise: the belief after the team's raw readings (Bayes' rule on the product
+        of the robots' likelihoods), the team's modal reading (ties: the first member) and
+        each robot's reading; ``None`` (and a ``sense_skipped`` event) when a reading names
+        no member or the readings are impossible under every context the belief allows."""
+        i = self.dom.landmark_index(name)
+        model = self.dom.observation_model(i)
+        names = [member_name(m) for m in model.members]
+        readings = {r: got[r].observation for r in team}
+        bad = {r: v for r, v in readings.items() if v not in names}
+        if bad:
+            what = ", ".join(f"{r} read {v!r}" for r, v in bad.items())
+            self._skip(name, f"not a member of its observation set: {what}")
+            return None
+        idx = [names.index(readings[r]) for r in team]
+        modal = max(range(len(names)), key=lambda j: (idx.count(j), -j))
+        try:
+            nb = bayes_update(self.b, team_likelihood(model, idx), name)
+        except InvalidProblem as exc:
+            self.emit(
+                "sense_skipped",
+                {"landmark": name, "reason": str(exc), "readings": readings, "step": self.st.step},
+            )
+            return None
+        return nb, names[modal], readings
+
+    def _tell(
+        self,
+        name: str,
+        team: list[str],
+        obs_name: str,
+        readings: dict[str, str] | None,
+        cause: Observation,
+    ) -> bool:
+        """Publish the fused belief (:class:`~schemas.messages.BeliefUpdate`) and log the
+        observation and belief events; ``True`` when stage 1 is done."""
+        st = self.st
         h = entropy(self.b)
+        bits = shannon_entropy(self.b)
+        err = self.error_probability()
         collapsed = h == 0
+        done = self.settled()
         msg = BeliefUpdate(
             mission=self.id,
             stamp=time.time(),
@@ -255,24 +325,36 @@ class Execution(Speculation):
             step=st.step,
             cause=cause,
             collapsed=collapsed,
-            context=self.b.most_likely() if collapsed else None,
+            context=self.b.most_likely() if done else None,
+            shannon_entropy=bits,
+            error_probability=err,
+            decided=done,
+            readings=readings,
         )
         self.ctx.hub.put(mission_key(self.id, "belief"), msg.model_dump_json())
-        self.emit(
-            "observation",
-            {"landmark": name, "robots": team, "observation": obs_name, "step": st.step},
-        )
+        obs: dict[str, object] = {
+            "landmark": name,
+            "robots": team,
+            "observation": obs_name,
+            "step": st.step,
+        }
+        if readings is not None:
+            obs["readings"] = readings
+        self.emit("observation", obs)
         self.emit(
             "belief",
             {
                 "belief": self.belief_dict(),
                 "entropy": h,
+                "shannon_entropy": bits,
+                "error_probability": err,
                 "step": st.step,
                 "cause": name,
                 "collapsed": collapsed,
+                "decided": done,
             },
         )
-        return collapsed
+        return done
 
     def _skip(self, name: str, reason: str) -> None:
         self.emit("sense_skipped", {"landmark": name, "reason": reason, "step": self.st.step})

@@ -22,6 +22,7 @@ from typing import Any, Protocol
 from pydantic import ValidationError
 
 from planner.domain import Domain, parse_domain
+from planner.errors import InvalidProblem
 from schemas.domain import DomainRef
 from schemas.mapping import Limits, inline_domain
 from schemas.missions import (
@@ -304,6 +305,11 @@ class MissionManager:
                 f"unknown context {req.true_context!r}; have {list(dom.context_names)}",
                 "body.true_context",
             )
+        if req.accuracy is not None:
+            try:
+                dom.with_accuracy(req.accuracy)
+            except InvalidProblem as exc:
+                raise MissionError(str(exc), "body.accuracy") from None
         mid = req.id or uuid.uuid4().hex[:12]
         if mid in self.missions or await self.store.row(mid) is not None:
             raise MissionError(f"mission {mid!r} exists", "body.id")
@@ -316,6 +322,8 @@ class MissionManager:
             owner=owner,
             robots=ids,
             belief=list(dom.prior.probs),
+            accuracy=req.accuracy,
+            delta=req.delta,
             trajectories={r: [dom.starts[i]] for i, r in enumerate(ids)},
         )
         if inline is not None:

@@ -13,6 +13,7 @@ from typing import Any, Protocol
 
 from planner.belief import Belief, entropy
 from planner.domain import Domain
+from planner.observation import error_probability, shannon_entropy, stage1_done
 from schemas.messages import Observation, Pose
 from schemas.missions import (
     TERMINAL,
@@ -90,7 +91,8 @@ class MissionBase:
         events: list[dict[str, Any]] | None = None,
     ) -> None:
         self.st = st
-        self.dom = domain
+        #: the domain as the mission reads it: with the request's accuracy (issue 15)
+        self.dom = domain.with_accuracy(st.accuracy)
         self.dspec = dspec  #: what the solver workers get: a built-in name or (digest, JSON)
         self.ctx = ctx
         self.robots = {r: RobotState(id=r, index=i) for i, r in enumerate(st.robots)}
@@ -263,6 +265,24 @@ class MissionBase:
     def b(self) -> Belief:
         return Belief(self.dom.context_names, tuple(self.st.belief))
 
+    @property
+    def noisy(self) -> bool:
+        """Some landmark's readings can be wrong: fuse by Bayes' rule, decide at 1 - delta."""
+        return self.dom.noisy
+
+    def stop_rule(self, b: Belief) -> bool:
+        """Stage 1's stop rule (:func:`planner.observation.stage1_done`) for belief ``b``:
+        ``H(b) = 0``, or under noise the most probable context at ``1 - delta``."""
+        return stage1_done(b, self.st.delta, self.noisy)
+
+    def settled(self) -> bool:
+        """The stop rule holds for the mission's belief."""
+        return self.stop_rule(self.b)
+
+    def error_probability(self) -> float:
+        """``1 - max_c b(c)``, kept in [0, 1] against rounding (it is a schema probability)."""
+        return min(1.0, max(0.0, error_probability(self.b)))
+
     def stationary(self, r: str) -> bool:
         st = self.robots[r]
         return st.alive and st.state not in (None, AgentState.MOVING)
@@ -312,6 +332,11 @@ class MissionBase:
             order=None if st.inferred is None else list(self.dom.order_names(st.inferred)),
             collapse_step=st.collapse_step,
             observed=st.observed,
+            shannon_entropy=shannon_entropy(self.b),
+            error_probability=self.error_probability(),
+            decided=self.settled(),
+            accuracy=st.accuracy,
+            delta=st.delta,
             robots=[
                 RobotInfo(
                     id=r,

@@ -1,8 +1,9 @@
 """Speculative stage 2: while the last stage-1 teams travel and sense, solve stage 2 in the
-solver pool for every context the round may collapse the belief to, from the robots'
-planned final cells. On collapse, if the robots are exactly there (same robots, same
-cells), that plan is dispatched at once; otherwise stage 2 is solved afresh. A speculation
-is never retried and never fails the mission; the true context is never known here."""
+solver pool for every context the round may collapse the belief to (under noise: decide
+on, if every robot reads correctly), from the robots' planned final cells. On collapse, if
+the robots are exactly there (same robots, same cells), that plan is dispatched at once;
+otherwise stage 2 is solved afresh. A speculation is never retried and never fails the
+mission; the true context is never known here."""
 
 from __future__ import annotations
 
@@ -10,7 +11,9 @@ import asyncio
 import time
 from typing import Any
 
-from planner.belief import entropy, update
+from planner.belief import Belief, update
+from planner.errors import InvalidProblem
+from planner.observation import bayes_update, team_likelihood, true_member
 from service import missions_worker as mw
 from service.missions.mission import MissionBase
 from service.missions.state import Cell, Team
@@ -29,8 +32,9 @@ class Speculation(MissionBase):
         self.spec_plan: int | None = None  #: the plan id they were started for
 
     def _collapsing_contexts(self, teams: list[Team]) -> list[str]:
-        """The contexts this round's observations would collapse the belief to, if every
-        team senses as planned; most likely first."""
+        """The contexts this round's observations would end stage 1 on (:meth:`settled`),
+        if every team senses as planned; most likely first. Under noise "as planned" is
+        the most likely outcome: every robot reads the member true under the context."""
         b0 = self.b
         out: list[tuple[float, str]] = []
         for ci, c in enumerate(b0.contexts):
@@ -38,15 +42,27 @@ class Speculation(MissionBase):
                 continue
             b = b0
             for t in teams:
-                if t.landmark in self.st.observed:
+                if not self.noisy and t.landmark in self.st.observed:
                     continue
-                i = self.dom.landmark_index(t.landmark)
-                b = update(b, self.dom.observation(i, c))
-                if entropy(b) == 0:
+                b = self._as_planned(b, t, c)
+                if self.stop_rule(b):
                     break
-            if entropy(b) == 0 and b.most_likely() == c:
+            if self.stop_rule(b) and b.most_likely() == c:
                 out.append((-b0.probs[ci], c))
         return [c for _, c in sorted(out)]
+
+    def _as_planned(self, b: Belief, team: Team, context: str) -> Belief:
+        """``b`` after ``team`` senses its landmark under ``context`` without error."""
+        i = self.dom.landmark_index(team.landmark)
+        if not self.noisy:
+            return update(b, self.dom.observation(i, context))
+        model = self.dom.observation_model(i)
+        lm = self.dom.landmarks[i]
+        reads = [true_member(model.members, context)] * max(len(team.robots), lm.team_size)
+        try:
+            return bayes_update(b, team_likelihood(model, reads), lm.name)
+        except InvalidProblem:
+            return b
 
     def _speculate(self, ids: list[str], paths: list[list[Cell]], teams: list[Team]) -> None:
         """Start the stage-2 solves for every context this round may collapse to."""
@@ -117,7 +133,7 @@ class Speculation(MissionBase):
 
     def _spec_fits(self) -> bool:
         """The belief collapsed and a speculative solve fits the robots' real state."""
-        if not self.spec or entropy(self.b) != 0:
+        if not self.spec or not self.settled():
             return False
         return self._spec_key(self.b.most_likely(), self.live()) in self.spec
 

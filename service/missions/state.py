@@ -70,6 +70,10 @@ class MissionRecord(_State):
     detail: str | None = None
     phase: Phase = Phase.WAITING
     belief: list[float]
+    #: noisy observations: the request's symmetric accuracy (``None``: the domain as is) and
+    #: the decision threshold (:meth:`planner.domain.Domain.with_accuracy`, issue 15)
+    accuracy: float | None = None
+    delta: float = 0.01
     observed: list[str] = Field(default_factory=list)
     failed: list[str] = Field(default_factory=list)
     step: int = 0
