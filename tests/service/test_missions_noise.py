@@ -349,3 +349,39 @@ def test_noisy_live_mission_decides_on_the_true_context(tmp_path: Path) -> None:
         assert all(code == 0 for code in fleet.wait_agents(15).values())
     finally:
         fleet.close()
+
+
+def test_five_robot_noisy_mission_recovers_from_wrong_readings(tmp_path: Path) -> None:
+    """salp-hardware, accuracy 0.8, seeds 0..4: some robots misread the cave or the crevice
+    (their readings disagree with their team's), the belief moves on every reading, and
+    the mission still decides on the true context and reaches every goal."""
+    ids = [f"r{i}" for i in range(5)]
+    fleet = Fleet(tmp_path)
+    try:
+        fleet.start_service()
+        body = {"id": "m5", "domain": "salp-hardware", "robots": ids, "accuracy": 0.8}
+        fleet.request("POST", "/missions", {**body, "true_context": "coral-sensitive"})
+        for i, r in enumerate(ids):
+            fleet.start_agent(r, "m5", "salp-hardware", "coral-sensitive", speed=8.0, seed=i)
+        info = fleet.wait_status("m5", _done, timeout=120)
+        assert info["status"] == "completed", info["detail"]
+        assert info["inferred_context"] == "coral-sensitive" and info["decided"]
+        assert sorted(r["id"] for r in info["robots"] if r["cell"] == r["goal"]) == ids
+        events = fleet.request("GET", "/missions/m5/replay")["events"]
+        assert not [e for e in events if e["type"] == "sense_skipped"]
+        obs = [e["data"] for e in events if e["type"] == "observation"]
+        beliefs = [e["data"]["belief"] for e in events if e["type"] == "belief"]
+        dissent = [
+            k
+            for k, o in enumerate(obs)
+            if any(v != o["observation"] for v in o["readings"].values())
+        ]
+        assert dissent, obs  # with these seeds some robot misreads
+        prior = {c: 1 / 3 for c in beliefs[0]}
+        for k in dissent:  # a dissenting team reading still moved the belief
+            before = beliefs[k - 1] if k else prior
+            assert beliefs[k] != pytest.approx(before)
+        (dec,) = [e["data"] for e in events if e["type"] == "decided"]
+        assert dec["error_probability"] <= 0.01 and dec["observations"] == len(obs)
+    finally:
+        fleet.close()
