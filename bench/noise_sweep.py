@@ -229,7 +229,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(HEADER, flush=True)
     rows = sweep(args)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"args": vars(args) | {"out": str(args.out)}, "rows": rows}))
+    meta = vars(args) | {"out": str(args.out), "figure": str(args.figure)}
+    args.out.write_text(json.dumps({"args": meta, "rows": rows}))
     print(f"\nwrote {args.out}")
     return 0
 

@@ -40,6 +40,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--slip", type=float, default=None, help="slip probability (default: domain)")
     p.add_argument("--speed", type=float, default=5.0, help="cells per second")
+    p.add_argument(
+        "--accuracy",
+        type=float,
+        default=None,
+        help="noisy sensing: each robot reads a landmark right with this probability",
+    )
+    p.add_argument("--delta", type=float, default=0.01, help="noisy: decide at 1 - delta")
     p.add_argument("--out", type=Path, default=Path("demo-output"), help="replay and PNG here")
     p.add_argument("--timeout", type=float, default=180.0, help="seconds for the whole mission")
     p.set_defaults(func=run)
@@ -93,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
                 "domain": _mission_domain(args.domain, domain),
                 "robots": ids,
                 "true_context": ctx,
+                **({} if args.accuracy is None else {"accuracy": args.accuracy}),
+                "delta": args.delta,
             },
         )
         for r in ids:
@@ -129,10 +138,20 @@ def _print_event(kind: str, d: dict[str, Any]) -> None:
     elif kind == "observation":
         team = "+".join(d["robots"])
         print(f"{d['step']:4d}  {d['landmark']} sensed by {team}: {d['observation']}")
+        off = {r: v for r, v in (d.get("readings") or {}).items() if v != d["observation"]}
+        if off:
+            print(f"      misread (evidence all the same): {json.dumps(off)}")
     elif kind == "belief":
-        print(f"{d['step']:4d}  {_fmt_belief(d['belief'])}   H={d['entropy']}")
+        bits = d.get("shannon_entropy")
+        more = "" if bits is None else f" ({bits:.2f} bits)"
+        print(f"{d['step']:4d}  {_fmt_belief(d['belief'])}   H={d['entropy']}{more}")
     elif kind == "collapsed":
         print(f"{d['step']:4d}  belief collapsed: {d['context']} (order {' > '.join(d['order'])})")
+    elif kind == "decided":
+        print(
+            f"{d['step']:4d}  decided: {d['context']} after {d['observations']} team readings,"
+            f" error probability {d['error_probability']:.4f} (order {' > '.join(d['order'])})"
+        )
     elif kind in ("robot_lost", "robot_readmitted", "deviation", "sense_skipped", "undetermined"):
         print(f"{d.get('step', 0):4d}  {kind}: {json.dumps(d)}")
     elif kind == "status":
@@ -149,7 +168,11 @@ def _summary(
     why = f" ({info['detail']})" if info["detail"] else ""
     print(f"  status:            {info['status']}{why}")
     step, ctx = info["collapse_step"], info["inferred_context"]  # None: not (yet) collapsed
-    print(f"  steps to collapse: {'did not collapse' if step is None else step}")
+    if info.get("accuracy") is None:
+        print(f"  steps to collapse: {'did not collapse' if step is None else step}")
+    else:  # noisy: stage 1 stops at 1 - delta
+        print(f"  steps to decision: {'undecided' if step is None else step}")
+        print(f"  error probability: {info['error_probability']:.4f} (delta {info['delta']})")
     print(f"  inferred context:  {ctx or 'none'} (true: {info['true_context'] or 'not given'})")
     if info["order"]:
         print(f"  order:             {' > '.join(info['order'])}")
