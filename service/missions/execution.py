@@ -252,8 +252,6 @@ class Execution(Speculation):
         if any(r in st.lost for r in team) or set(got) != set(team):
             self._skip(name, "not every member answered")
             return False
-        first = min(got.values(), key=lambda o: o.stamp)
-        cause = first.model_copy(update={"robots": team, "step": st.step})
         if self.noisy:
             fused = self._fuse(name, team, got)
             if fused is None:
@@ -267,6 +265,8 @@ class Execution(Speculation):
                 return False
             obs_name = next(iter(seen))
             nb, readings = update(self.b, members[obs_name]), None
+        first = min(got.values(), key=lambda o: o.stamp)
+        cause = first.model_copy(update={"robots": team, "step": st.step, "observation": obs_name})
         st.belief = list(nb.probs)
         st.observed.append(name)
         await self.persist()  # persisted before anyone is told

@@ -125,6 +125,7 @@ def test_a_dissenting_reading_is_evidence_not_skipped() -> None:
     assert bel["decided"] is False
     (msg,) = hub.beliefs()
     assert msg.readings == {"r0": "storm", "r1": "calm"} and msg.decided is False
+    assert msg.cause is not None and msg.cause.observation == "calm"  # the team's reading
     assert msg.shannon_entropy == pytest.approx(shannon_entropy(m.b))
     # the request told the agents the mission's model
     (req,) = [SenseRequest.model_validate_json(p) for k, p in hub.puts if k.endswith("/sense")]
