@@ -41,6 +41,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="no authentication: anyone who reaches the port may command the robots"
         " (refused unless --host is a loopback address)",
     )
+    p.add_argument(
+        "--foxglove",
+        default=None,
+        metavar="[HOST:]PORT",
+        help="also stream live missions to the Foxglove app on this WebSocket port (127.0.0.1"
+        " unless HOST is given; the same tokens: ws://127.0.0.1:PORT/?token=TOKEN)",
+    )
     p.add_argument("--ssl-certfile", default=None, help="serve HTTPS with this certificate")
     p.add_argument("--ssl-keyfile", default=None, help="the certificate's private key")
     p.set_defaults(func=run)
@@ -66,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
             ("log_level", args.log_level),
             ("tokens_file", args.tokens_file),
             ("auth", False if args.no_auth else None),
+            ("foxglove", args.foxglove),
         )
         if v is not None
     }
@@ -100,9 +108,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"mrcussp serve: dashboard {url}\n  operator token: {generated}", flush=True)
     else:
         print(f"mrcussp serve: dashboard {url} (tokens from {settings.tokens_file})", flush=True)
+    bind = settings.foxglove_bind
+    if bind is not None:
+        ws = "wss" if args.ssl_certfile else "ws"
+        fh = f"[{bind[0]}]" if ":" in bind[0] else bind[0]
+        print(f"  foxglove: {ws}://{fh}:{bind[1]}/?token=TOKEN (viewer role or above)", flush=True)
     sys.stdout.flush()
+    app = create_app(settings, tokens)
+    if args.ssl_certfile:  # the Foxglove server serves wss with the same certificate
+        app.state.tls_files = (args.ssl_certfile, args.ssl_keyfile)
     config = uvicorn.Config(
-        create_app(settings, tokens),
+        app,
         host=settings.host,
         port=settings.port,
         log_config=None,

@@ -18,6 +18,7 @@ from service import errors
 from service.auth import TokenTable
 from service.deps import RAW_BODIES
 from service.domains import DomainStore
+from service.foxglove_live import open_foxglove
 from service.metrics import Registry
 from service.middleware import RequestContext
 from service.mission_settings import close_missions, open_missions
@@ -66,9 +67,12 @@ def create_app(settings: Settings | None = None, tokens: TokenTable | None = Non
                 },
             )
             await open_missions(app, settings, pool)
+            app.state.foxglove = await open_foxglove(app)  # None unless settings.foxglove
             yield
         finally:
             log.info("shutting down", extra={"busy": pool.busy})
+            if getattr(app.state, "foxglove", None) is not None:
+                await app.state.foxglove.close()
             await close_missions(app)
             await pool.close(settings.shutdown_grace)
             parser = getattr(app.state, "parser", None)

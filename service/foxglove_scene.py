@@ -76,15 +76,22 @@ class Message:
     t_ns: int
 
 
+def proto_spec(topic: str, kind: Any) -> ChannelSpec:
+    """The channel of a Foxglove SDK message type (protobuf, the schema the SDK carries)."""
+    s = kind.get_schema()
+    return ChannelSpec(topic, s.name, s.encoding, s.data, "protobuf")
+
+
+def json_spec(topic: str, schema: dict[str, Any]) -> ChannelSpec:
+    return ChannelSpec(topic, schema["title"], "jsonschema", json.dumps(schema).encode(), "json")
+
+
 def proto(topic: str, msg: Any, t_ns: int) -> Message:
-    """A Foxglove SDK message (protobuf, with the schema the SDK carries)."""
-    s = type(msg).get_schema()
-    return Message(ChannelSpec(topic, s.name, s.encoding, s.data, "protobuf"), msg.encode(), t_ns)
+    return Message(proto_spec(topic, type(msg)), msg.encode(), t_ns)
 
 
 def as_json(topic: str, schema: dict[str, Any], msg: dict[str, Any], t_ns: int) -> Message:
-    spec = ChannelSpec(topic, schema["title"], "jsonschema", json.dumps(schema).encode(), "json")
-    return Message(spec, json.dumps(msg).encode(), t_ns)
+    return Message(json_spec(topic, schema), json.dumps(msg).encode(), t_ns)
 
 
 def count_entropy(belief: Mapping[str, float]) -> int:
@@ -119,6 +126,19 @@ class MissionScene:
         self.belief = dict(zip(domain.context_names, domain.prior.probs, strict=True))
         self.entropy = count_entropy(self.belief)
         self.where: dict[str, tuple[float, float, float]] = {}  #: robot -> arena x, y, yaw
+
+    def channels(self) -> list[ChannelSpec]:
+        """Every topic this mission can have (the table above), in the order listed."""
+        return [
+            proto_spec("/map", fm.Grid),
+            proto_spec("/landmarks", fm.SceneUpdate),
+            proto_spec("/robots", fm.SceneUpdate),
+            proto_spec("/robots/poses", fm.PosesInFrame),
+            *(proto_spec(f"/robots/{r}/pose", fm.PoseInFrame) for r in self.robots),
+            proto_spec("/plans", fm.SceneUpdate),
+            json_spec("/belief", BELIEF_SCHEMA),
+            proto_spec("/events", fm.Log),
+        ]
 
     def opening(self, t_ns: int) -> list[Message]:
         """The map and the landmarks (nothing observed yet)."""

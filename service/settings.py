@@ -46,6 +46,15 @@ def private_dir(path: str | Path) -> Path:
     return p
 
 
+def _bind(v: str) -> tuple[str, int]:
+    """``PORT`` (127.0.0.1), ``HOST:PORT`` or ``[V6]:PORT`` -> ``(host, port)``."""
+    host, sep, port = v.rpartition(":")
+    host = host.strip("[]") if sep else "127.0.0.1"
+    if not (port.isdigit() and 0 <= int(port) <= 65535 and host):
+        raise ValueError(f"foxglove must be PORT or HOST:PORT, not {v!r}")
+    return host, int(port)
+
+
 class Settings(BaseSettings):
     """Every knob of the service; e.g. ``MRCUSSP_WORKERS=2 MRCUSSP_MAX_TIME_LIMIT=5``."""
 
@@ -121,6 +130,9 @@ class Settings(BaseSettings):
     mission_time_limit: float = Field(default=30.0, gt=0)
     mission_start_timeout: float = Field(default=30.0, gt=0)
     mission_sense_timeout: float = Field(default=5.0, gt=0)
+    #: the Foxglove live server (``service/foxglove_live.py``): ``PORT`` (on 127.0.0.1) or
+    #: ``HOST:PORT`` (``[::1]:PORT``), same tokens as the HTTP API; "" : off
+    foxglove: str = ""
     #: a mission created at start-up unless one with its id exists (JSON of a
     #: ``MissionRequest`` with an ``id``, the one the agents are started with)
     startup_mission: MissionRequest | None = None
@@ -130,6 +142,13 @@ class Settings(BaseSettings):
     def _startup_mission_has_id(cls, v: MissionRequest | None) -> MissionRequest | None:
         if v is not None and v.id is None:
             raise ValueError('needs an "id": the agents are started with the mission id')
+        return v
+
+    @field_validator("foxglove")
+    @classmethod
+    def _foxglove_bind(cls, v: str) -> str:
+        if v:
+            _bind(v)
         return v
 
     @field_validator("solver")
@@ -157,6 +176,11 @@ class Settings(BaseSettings):
     def ray_address(self) -> str | None:
         """The Ray head to join (``solver=ray://HOST:PORT``), or None (a private cluster)."""
         return self.solver.removeprefix("ray://") if self.solver.startswith("ray://") else None
+
+    @property
+    def foxglove_bind(self) -> tuple[str, int] | None:
+        """``(host, port)`` of the Foxglove live server, or None (off)."""
+        return _bind(self.foxglove) if self.foxglove else None
 
     @property
     def zenoh_connect_endpoints(self) -> list[str]:
