@@ -9,7 +9,14 @@ import asyncio
 import base64
 import io
 import json
+import os
+import shutil
+import signal
+import ssl
 import struct
+import subprocess
+import sys
+import time
 import urllib.request
 from pathlib import Path
 from typing import Any
@@ -18,12 +25,12 @@ import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from websockets.asyncio.client import connect
-from websockets.exceptions import InvalidStatus
+from websockets.exceptions import InvalidMessage, InvalidStatus
 
 from planner.arena import to_arena
 from planner.builtin import resolve_domain
 from robot_agent.launch import Fleet, free_port
-from tests.service.helpers_service import OPERATOR, VIEWER
+from tests.service.helpers_service import OPERATOR, VIEWER, write_tokens
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -219,3 +226,56 @@ def test_a_viewer_watches_a_running_mission_with_the_recordings_topics(tmp_path:
         assert newest.got["/robots/r0/pose"]  # the follower of "/" saw the same mission
     finally:
         fleet.close()
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs openssl")
+def test_with_the_https_certificate_it_serves_wss(tmp_path: Path) -> None:
+    subprocess.run(
+        ["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
+         "-keyout", "key.pem", "-out", "cert.pem", "-subj", "/CN=127.0.0.1",
+         "-addext", "subjectAltName=IP:127.0.0.1"],
+        cwd=tmp_path, check=True, capture_output=True, timeout=60,
+    )  # fmt: skip
+    port = free_port()
+    env = {
+        **os.environ,
+        "MRCUSSP_WORKERS": "1",
+        "MRCUSSP_TOKENS_FILE": str(write_tokens(tmp_path)),
+        "MRCUSSP_STATE_DIR": str(tmp_path / "state"),
+        "MRCUSSP_ZENOH_LISTEN": f"tcp/127.0.0.1:{free_port()}",
+    }
+    cmd = [sys.executable, "-m", "mrcussp", "serve", "--port", str(free_port()),
+           "--foxglove", f"127.0.0.1:{port}", "--ssl-certfile", "cert.pem",
+           "--ssl-keyfile", "key.pem"]  # fmt: skip
+    log = open(tmp_path / "serve.log", "wb")
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
+    log.close()
+    tls = ssl.create_default_context(cafile=str(tmp_path / "cert.pem"))
+
+    async def go() -> None:
+        deadline = time.monotonic() + 60
+        while True:
+            assert proc.poll() is None, (tmp_path / "serve.log").read_text()
+            try:
+                async with connect(
+                    f"wss://127.0.0.1:{port}/?token={VIEWER}", subprotocols=[PROTOCOL], ssl=tls
+                ) as ws:
+                    assert json.loads(await asyncio.wait_for(ws.recv(), 10))["op"] == "serverInfo"
+                    break
+            except OSError:
+                assert time.monotonic() < deadline, (tmp_path / "serve.log").read_text()
+                await asyncio.sleep(0.3)
+        assert await _refusal(f"wss://127.0.0.1:{port}/", ssl=tls) == 401
+        with pytest.raises((OSError, InvalidMessage)):  # no plain ws on that port
+            async with connect(f"ws://127.0.0.1:{port}/?token={VIEWER}", open_timeout=5):
+                pass
+
+    try:
+        asyncio.run(go())
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
