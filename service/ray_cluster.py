@@ -4,13 +4,26 @@ private local cluster on 127.0.0.1 and how to ship this checkout to a remote one
 
 Ray is an optional extra (``pip install 'mrcussp[ray]'``); :func:`import_ray` says so in
 one line when it is missing.
+
+A private cluster dies with the process that started it, even by ``kill -9``: Ray's own
+processes share the driver's fate, but the raylet's two agents (``ray::DashboardAgent``,
+``ray::RuntimeEnvAgent``, Ray 2.x) log "Raylet is dead" and then hang. So a watchdog
+process (:func:`watchdog_main`) is started with the cluster: it knows the processes
+``ray.init`` started (pid and start time, so a reused pid is never hit) and the read end of a
+pipe only the driver writes to; when the pipe closes (the driver exited, however) it gives
+them :data:`WATCHDOG_GRACE` seconds, then SIGKILLs those still there. Linux only (``/proc``);
+elsewhere there is no watchdog.
 """
 
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
+import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +96,7 @@ def ray_session(
             )
     else:
         pythonpath = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)
+        before = descendants(os.getpid())
         with _loopback(True):
             ray.init(
                 num_cpus=num_cpus or os.cpu_count() or 1,
@@ -93,6 +107,7 @@ def ray_session(
                 log_to_driver=False,
                 logging_level="warning",
             )
+        ray_started = {p: t for p, t in descendants(os.getpid()).items() if p not in before}
         node_ip = ray.util.get_node_ip_address()
         if node_ip != "127.0.0.1":
             ray.shutdown()
@@ -100,10 +115,13 @@ def ray_session(
                 f"the local Ray cluster came up on {node_ip}, not on 127.0.0.1 only; start a"
                 " cluster yourself and pass its address"
             )
+    dog = start_watchdog(ray_started) if address is None else None
     try:
         yield ray
     finally:
         ray.shutdown()
+        if dog is not None:
+            stop_watchdog(dog)
 
 
 @contextmanager
@@ -132,3 +150,96 @@ def _loopback(on: bool) -> Iterator[None]:
             os.environ[key] = old_env
         if ray_constants is not None:
             ray_constants.ENABLE_RAY_CLUSTER = old_const
+
+
+# -- the watchdog of a private cluster ------------------------------------------------------
+WATCHDOG_GRACE = 2.0  #: seconds Ray's own processes get to exit after the driver
+
+
+def _proc_stat(pid: int) -> tuple[int, int] | None:
+    """``(ppid, start time in clock ticks)`` of ``pid`` from ``/proc``, or None."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            raw = fh.read()
+    except OSError:
+        return None
+    fields = raw[raw.rfind(b")") + 2 :].split()  # after "pid (comm) "
+    return int(fields[1]), int(fields[19])
+
+
+def descendants(root: int) -> dict[int, int]:
+    """Every live descendant of ``root``: pid -> start time ({} without ``/proc``)."""
+    try:
+        pids = [int(d) for d in os.listdir("/proc") if d.isdigit()]
+    except OSError:
+        return {}
+    info = {p: st for p in pids if (st := _proc_stat(p)) is not None}
+    out: dict[int, int] = {}
+    frontier = [root]
+    while frontier:
+        parent = frontier.pop()
+        for p, (ppid, start) in info.items():
+            if ppid == parent and p not in out:
+                out[p] = start
+                frontier.append(p)
+    return out
+
+
+def start_watchdog(procs: dict[int, int]) -> subprocess.Popen[bytes] | None:
+    """A watchdog of ``procs`` (pid -> start time) that outlives this process."""
+    if not procs or not os.path.isdir("/proc"):
+        return None
+    arg = ",".join(f"{p}:{t}" for p, t in procs.items())
+    code = "from service.ray_cluster import watchdog_main; watchdog_main()"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p))  # fmt: skip
+    return subprocess.Popen(
+        [sys.executable, "-c", code, arg],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        env=env,
+        start_new_session=True,  # a Ctrl-C of the driver's terminal is the driver's
+    )
+
+
+def stop_watchdog(dog: subprocess.Popen[bytes]) -> None:
+    """Close the pipe (the cluster is shut down): the watchdog reaps what is left, exits."""
+    if dog.stdin is not None:
+        with suppress(OSError):
+            dog.stdin.close()
+    try:
+        dog.wait(WATCHDOG_GRACE + 10)
+    except subprocess.TimeoutExpired:
+        dog.kill()
+        dog.wait(5)
+
+
+def watchdog_main() -> None:
+    """The watchdog: wait for EOF on stdin, then SIGKILL the listed processes (argv[1],
+    ``pid:start,...``) that are still the same processes after :data:`WATCHDOG_GRACE`."""
+    procs = {int(p): int(t) for p, t in (x.split(":") for x in sys.argv[1].split(",") if x)}
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    while sys.stdin.buffer.read(4096):
+        pass
+    end = time.monotonic() + WATCHDOG_GRACE
+    while time.monotonic() < end and any(same_process(p, t) for p, t in procs.items()):
+        time.sleep(0.1)
+    for p, t in procs.items():
+        if same_process(p, t):
+            with suppress(OSError):
+                os.kill(p, signal.SIGKILL)
+
+
+def same_process(pid: int, start: int) -> bool:
+    """Is ``pid`` alive and the process that started at ``start`` (not a reused pid)?"""
+    st = _proc_stat(pid)
+    return st is not None and st[1] == start and not _zombie(pid)
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            raw = fh.read()
+    except OSError:
+        return True
+    return raw[raw.rfind(b")") + 2 : raw.rfind(b")") + 3] == b"Z"
