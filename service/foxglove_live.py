@@ -297,14 +297,22 @@ class FoxgloveLive:
             self.clients -= 1
 
     async def _feed(self, sess: Session, want: str | None) -> None:
+        """Missions to the client until it goes; a failure here ends the connection
+        (1011, logged), never silently."""
         shown: set[str] = set()
-        while True:
-            m = await self._next(sess, want, shown)
-            shown.add(m.id)
-            await self._stream(sess, m)
-            if want is not None:
-                await sess.ws.send(_status(0, f"mission {m.id} has ended"))
-                return
+        try:
+            while True:
+                m = await self._next(sess, want, shown)
+                shown.add(m.id)
+                await self._stream(sess, m)
+                if want is not None:
+                    await sess.ws.send(_status(0, f"mission {m.id} has ended"))
+                    return
+        except ConnectionClosed:
+            return
+        except Exception:
+            log.exception("foxglove stream failed", extra={"mission": want})
+            await sess.ws.close(1011, "internal error")
 
     async def _next(self, sess: Session, want: str | None, shown: set[str]) -> Any:
         """The mission to show next: ``want``, or the newest unfinished one not shown yet."""

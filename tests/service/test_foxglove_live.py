@@ -86,6 +86,9 @@ def test_a_connection_needs_a_token_before_any_data(tmp_path: Path) -> None:
                     assert status["op"] == "status" and "waiting" in status["message"]
 
         asyncio.run(go())
+        fleet.stop_service()
+        # the token of a URL is never logged
+        assert VIEWER not in (tmp_path / "service.log").read_text()
     finally:
         fleet.close()
 
