@@ -390,7 +390,12 @@ async def open_foxglove(app: FastAPI) -> FoxgloveLive | None:
         tls = ssl.create_default_context(ssl.Purpose.CLIENT_AUTH)
         tls.load_cert_chain(files[0], files[1])
     live = FoxgloveLive(app, app.state.guard, *bind)
-    await live.start(tls)
+    try:
+        await live.start(tls)
+    except OSError as exc:
+        raise RuntimeError(
+            f"the Foxglove server cannot listen on {bind[0]}:{bind[1]}: {exc.strerror or exc}"
+        ) from None
     return live
 
 

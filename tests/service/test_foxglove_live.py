@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import gc
 import io
 import json
 import os
@@ -18,6 +19,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -33,10 +35,20 @@ from robot_agent.launch import Fleet, free_port
 from tests.service.helpers_service import OPERATOR, VIEWER, write_tokens
 
 pytestmark = pytest.mark.timeout(240)
+ROOT = Path(__file__).resolve().parents[2]
 
 PROTOCOL = "foxglove.websocket.v1"
 IDS = [f"r{i}" for i in range(5)]
 DOMAIN, CONTEXT = "salp-hardware", "coral-sensitive"
+
+
+@pytest.fixture(autouse=True)
+def _collect() -> Iterator[None]:
+    """Free the websockets clients' reference cycles after each test: their loggers hold
+    weak proxies to the dead connections, on which an ``isinstance`` over
+    ``gc.get_objects()`` (tests/test_exit_codes.py's semaphore check) raises."""
+    yield
+    gc.collect()
 
 
 def _fleet(tmp: Path) -> tuple[Fleet, int]:
@@ -91,6 +103,16 @@ def test_a_connection_needs_a_token_before_any_data(tmp_path: Path) -> None:
         assert VIEWER not in (tmp_path / "service.log").read_text()
     finally:
         fleet.close()
+
+
+@pytest.mark.parametrize("value", ["abc", "70000", "host:"])
+def test_a_bad_foxglove_address_is_one_line_and_exit_2(value: str) -> None:
+    p = subprocess.run(
+        [sys.executable, "-m", "mrcussp", "serve", "--port", "0", "--foxglove", value],
+        capture_output=True, text=True, timeout=60, cwd=ROOT,
+    )  # fmt: skip
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert "foxglove must be PORT or HOST:PORT" in p.stderr
 
 
 def _decoder(name: str, schema_b64: str) -> Any:
