@@ -131,12 +131,12 @@ class Session:
         with a status message."""
         try:
             msg = json.loads(text)
-            op = msg["op"]
-        except (ValueError, TypeError, KeyError):
+            op = msg["op"] if isinstance(msg, dict) else msg[""]
+        except (ValueError, TypeError, KeyError, IndexError):
             await self.ws.send(_status(2, "not a JSON object with an 'op'"))
             return
         if op == "subscribe":
-            for s in _items(msg.get("subscriptions")):
+            for s in _items(msg.get("subscriptions"), dict):
                 sid, cid = s.get("id"), s.get("channelId")
                 known = any(c == cid for c, _ in self.by_topic.values())
                 if not (isinstance(sid, int) and isinstance(cid, int) and known):
@@ -150,16 +150,17 @@ class Session:
                 if cid in self.latest:
                     await self.ws.send(_frame(sid, self.latest[cid]))
         elif op == "unsubscribe":
-            for sid in _items(msg.get("subscriptionIds")):
-                cid = self.subs.pop(sid, None) if isinstance(sid, int) else None
+            for sid in _items(msg.get("subscriptionIds"), int):
+                cid = self.subs.pop(sid, None)
                 if cid is not None:
                     self.sub_of.pop(cid, None)
         else:
             await self.ws.send(_status(1, f"unsupported operation {str(op)[:64]!r}"))
 
 
-def _items(v: Any) -> list[Any]:
-    return [x for x in v if isinstance(x, dict | int)] if isinstance(v, list) else []
+def _items(v: Any, kind: type) -> list[Any]:
+    """The elements of a client's list that are of ``kind`` (anything else is ignored)."""
+    return [x for x in v if isinstance(x, kind)] if isinstance(v, list) else []
 
 
 def _frame(sub: int, m: Message) -> bytes:

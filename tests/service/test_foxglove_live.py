@@ -40,6 +40,14 @@ ROOT = Path(__file__).resolve().parents[2]
 PROTOCOL = "foxglove.websocket.v1"
 IDS = [f"r{i}" for i in range(5)]
 DOMAIN, CONTEXT = "salp-hardware", "coral-sensitive"
+#: client messages the server must answer with a status and survive
+JUNK: list[str | bytes] = [
+    "not json",
+    "[1]",
+    '{"op": "nope"}',
+    b"\x01\x00",
+    '{"op": "subscribe", "subscriptions": [1, {"id": "x"}]}',
+]
 
 
 @pytest.fixture(autouse=True)
@@ -96,6 +104,13 @@ def test_a_connection_needs_a_token_before_any_data(tmp_path: Path) -> None:
                     assert info["op"] == "serverInfo" and info["name"] == "mrcussp"
                     status = json.loads(await asyncio.wait_for(ws.recv(), 10))
                     assert status["op"] == "status" and "waiting" in status["message"]
+                    # nonsense from a client is answered with a status, not a dropped link
+                    for junk in JUNK:
+                        await ws.send(junk)
+                        reply = json.loads(await asyncio.wait_for(ws.recv(), 10))
+                        assert reply["op"] == "status" and reply["level"] >= 1, (junk, reply)
+                    await ws.send('{"op": "unsubscribe", "subscriptionIds": [7, "x"]}')
+                    await ws.ping()
 
         asyncio.run(go())
         fleet.stop_service()
