@@ -19,7 +19,7 @@ import subprocess
 import sys
 import time
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -151,8 +151,10 @@ class Watcher:
         self.got: dict[str, list[Any]] = {}
         self.statuses: list[str] = []
         self.subs: dict[int, int] = {}
+        self.adverts: list[dict[str, int]] = []  #: topic -> channel id of each advertise
+        self.unadvertised: list[int] = []
 
-    async def run(self, url: str, until: str, timeout: float) -> None:
+    async def run(self, url: str, until: Callable[[Watcher], bool], timeout: float) -> None:
         async with connect(url, subprotocols=[PROTOCOL], max_size=None) as ws:
             info = json.loads(await ws.recv())
             assert info["op"] == "serverInfo"
@@ -160,9 +162,14 @@ class Watcher:
                 async for raw in ws:
                     if isinstance(raw, bytes):
                         self._data(raw)
+                        if until(self):
+                            return
                         continue
                     msg = json.loads(raw)
-                    if msg["op"] == "advertise":
+                    if msg["op"] == "unadvertise":
+                        self.unadvertised += msg["channelIds"]
+                    elif msg["op"] == "advertise":
+                        self.adverts.append({ch["topic"]: ch["id"] for ch in msg["channels"]})
                         subs = []
                         for ch in msg["channels"]:
                             self.channels[ch["id"]] = ch
@@ -172,7 +179,7 @@ class Watcher:
                         await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
                     elif msg["op"] == "status":
                         self.statuses.append(msg["message"])
-                        if until in msg["message"]:
+                        if until(self):
                             return
 
     def _data(self, raw: bytes) -> None:
@@ -186,6 +193,13 @@ class Watcher:
             assert ch["schemaEncoding"] == "protobuf"
             value = _decoder(ch["schemaName"], ch["schema"]).FromString(payload)
         self.got.setdefault(ch["topic"], []).append(value)
+
+
+def _mission(fleet: Fleet, mission: str, robots: list[str]) -> None:
+    body = {"id": mission, "domain": DOMAIN, "robots": robots, "true_context": CONTEXT}
+    fleet.request("POST", "/missions", body)
+    for i, r in enumerate(robots):
+        fleet.start_agent(r, mission, DOMAIN, CONTEXT, speed=8.0, seed=i)
 
 
 def _off(xy: tuple[float, float], path: list[tuple[float, float]]) -> float:
@@ -220,17 +234,19 @@ def test_a_viewer_watches_a_running_mission_with_the_recordings_topics(tmp_path:
         fleet.start_service()
 
         async def go() -> None:
-            # "/" waits for a live mission; "/missions/m1" is refused until m1 exists
-            follow = asyncio.create_task(newest.run(f"{base}/?token={VIEWER}", "zz", 180))
+            # "/" waits for a live mission, shows m1, then m2 when it starts
+            second = [f"s{i}" for i in range(len(IDS))]
+            follow = asyncio.create_task(
+                newest.run(f"{base}/?token={VIEWER}", lambda w: f"/robots/{second[0]}/pose"
+                           in w.got, 180)
+            )  # fmt: skip
             await asyncio.sleep(1.0)
-            body = {"id": "m1", "domain": DOMAIN, "robots": IDS, "true_context": CONTEXT}
-            await asyncio.to_thread(fleet.request, "POST", "/missions", body)
-            for i, r in enumerate(IDS):
-                fleet.start_agent(r, "m1", DOMAIN, CONTEXT, speed=8.0, seed=i)
-            await by_id.run(f"{base}/missions/m1?token={VIEWER}", "has ended", 180)
-            follow.cancel()
-            with pytest.raises(asyncio.CancelledError):
-                await follow
+            await asyncio.to_thread(_mission, fleet, "m1", IDS)
+            ended = lambda w: any("has ended" in m for m in w.statuses)  # noqa: E731
+            await by_id.run(f"{base}/missions/m1?token={VIEWER}", ended, 180)
+            await asyncio.to_thread(fleet.wait_agents, 20)  # m1's agents exit by themselves
+            await asyncio.to_thread(_mission, fleet, "m2", second)
+            await follow
 
         asyncio.run(go())
         info = fleet.request("GET", "/missions/m1")
@@ -239,7 +255,10 @@ def test_a_viewer_watches_a_running_mission_with_the_recordings_topics(tmp_path:
         mcap = _recording(fleet, "m1")
         live = {c["topic"]: (c["schemaName"], c["encoding"]) for c in by_id.channels.values()}
         assert live == mcap
-        assert {c["topic"] for c in newest.channels.values()} == set(mcap)
+        # the follower of "/": m1's channels, then (unadvertised) m2's
+        assert len(newest.adverts) == 2 and set(newest.adverts[0]) == set(mcap)
+        assert sorted(newest.unadvertised) == sorted(newest.adverts[0].values())
+        assert "/robots/s0/pose" in newest.adverts[1] and "/robots/r0/pose" not in newest.adverts[1]
         # every robot's poses came while it moved, each on the path it took (the replay's
         # trajectory: straight moves between cell centres), in the arena's metres
         dom = resolve_domain(DOMAIN)
