@@ -51,7 +51,7 @@ import time
 from collections.abc import AsyncIterator, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
-from urllib.parse import parse_qs, urlsplit
+from urllib.parse import parse_qs, unquote, urlsplit
 
 from fastapi import FastAPI
 from websockets.asyncio.server import Server, ServerConnection, serve
@@ -69,6 +69,7 @@ SUBPROTOCOLS = [Subprotocol("foxglove.websocket.v1"), Subprotocol("foxglove.sdk.
 MESSAGE_DATA = 0x01  #: binary opcode of a message (subscription id u32, time u64, payload)
 MAX_CLIENT_MESSAGE = 64 * 1024  #: a client sends only small JSON (subscriptions)
 MAX_CLIENTS = 256  #: connections at once; one more gets 503
+MAX_ID = 64  #: the longest mission id a path may name (as ``GET /missions/{id}``)
 WAIT_POLL = 0.5  #: seconds between looks for a mission to show
 SUBSCRIBE_WAIT = 2.0  #: seconds the history waits for a client's first subscription
 
@@ -199,11 +200,11 @@ def handshake_headers(request: Request) -> dict[str, str]:
 def mission_of(path: str) -> str | None | bool:
     """The mission a path asks for: an id, ``None`` (``/``: the newest), ``False`` (no such
     path)."""
-    p = urlsplit(path).path.rstrip("/")
+    p = unquote(urlsplit(path).path).rstrip("/")
     if p == "":
         return None
     head, _, mid = p.rpartition("/")
-    return mid if head == "/missions" and mid else False
+    return mid if head == "/missions" and 0 < len(mid) <= MAX_ID else False
 
 
 class FoxgloveLive:
@@ -270,17 +271,9 @@ class FoxgloveLive:
         want = mission_of(ws.request.path if ws.request is not None else "/")
         log.info("foxglove client", extra={"who": ws.username, "mission": want})
         try:
-            await ws.send(
-                json.dumps(
-                    {
-                        "op": "serverInfo",
-                        "name": "mrcussp",
-                        "capabilities": [],
-                        "metadata": {"mission": want or ""},
-                        "sessionId": self.session_id,
-                    }
-                )
-            )
+            info = {"op": "serverInfo", "name": "mrcussp", "capabilities": [],
+                    "metadata": {"mission": want or ""}, "sessionId": self.session_id}  # fmt: skip
+            await ws.send(json.dumps(info))
             feed = asyncio.create_task(self._feed(sess, want if isinstance(want, str) else None))
             try:
                 async for text in ws:

@@ -92,6 +92,8 @@ def test_a_connection_needs_a_token_before_any_data(tmp_path: Path) -> None:
             assert await _refusal(f"{base}/", additional_headers=cookie) == 401
             assert await _refusal(f"{base}/missions/nope") == 401
             assert await _refusal(f"{base}/missions/nope?token={VIEWER}") == 404
+            assert await _refusal(f"{base}/missions/{'x' * 65}?token={VIEWER}") == 404
+            assert await _refusal(f"{base}/elsewhere?token={VIEWER}") == 404
             # the Host check of the HTTP API (DNS rebinding)
             host = {"Host": "evil.example"}
             assert await _refusal(f"{base}/?token={VIEWER}", additional_headers=host) == 400
