@@ -252,6 +252,11 @@ class MissionCreated(MissionInfo):
     when the hub does not authenticate, e.g. a client of an external router)."""
 
     credentials: dict[Name, ZenohCredential] | None = None
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="deprecated spellings the request used, each with its replacement"
+        " (the answer then also has the header Deprecation: true)",
+    )
 
 
 class MissionPage(Model):

@@ -208,6 +208,26 @@ def test_infer_speaks_stage1_and_accepts_algorithm_with_a_warning(api):
     assert both.status_code == 422
 
 
+def test_missions_accept_algorithm_with_a_warning_in_the_body(api):
+    """The old spelling on /missions is named in the answer's ``warnings``, not only in the
+    ``Deprecation`` header (which a client that reads bodies never sees)."""
+    made = []
+    try:
+        old = api.post("/missions", json={"domain": "salp-hardware", "algorithm": "arvi"})
+        assert old.status_code == 201, old.text
+        made.append(old.json()["id"])
+        assert old.headers["Deprecation"] == "true"
+        assert old.json()["warnings"] == ["field 'algorithm' is deprecated; use 'stage1'"]
+        assert old.json()["stage1"] == old.json()["algorithm"] == "arvi"
+        new = api.post("/missions", json={"domain": "salp-hardware", "stage1": "arvi"})
+        assert new.status_code == 201, new.text
+        made.append(new.json()["id"])
+        assert "Deprecation" not in new.headers and new.json()["warnings"] == []
+    finally:
+        for mission in made:
+            api.request("DELETE", f"/missions/{mission}")
+
+
 def test_missions_speak_stage1_and_report_one_cost_type():
     from schemas.missions import MissionRequest
     from service.missions_worker import path_costs

@@ -5,7 +5,12 @@ the project's ``mrcussp`` on ``PATH``) or ```` ```python runnable ```` (run by t
 interpreter). Both run from the repository root, on the bundled data only. A block fenced
 ```` ```output ```` right after a runnable one is its expected stdout: compared line by
 line after stripping trailing spaces, where ``...`` stands for any text (within a line, or,
-alone on a line, for any number of lines). A runnable block must exit 0.
+alone on a line, for any number of lines). A runnable block must exit 0 and show its output.
+
+Examples that cannot run here stay unmarked, and their text says why (``mrcussp demo``
+starts a service and five robot processes, ``docs/scaling.md`` needs a Ray cluster, the
+benchmarks need ``../shared`` and minutes). The ```` ```json ```` domain documents of
+``docs/domain-format.md`` are loaded by ``tests/test_domain.py``.
 """
 
 from __future__ import annotations
@@ -84,16 +89,22 @@ def run(ex: Example) -> subprocess.CompletedProcess[str]:
     return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
 
 
-def test_the_docs_have_runnable_examples():
-    assert {e.doc.name for e in ALL} >= {"README.md"}
+#: every page whose examples can run on the bundled data (the others need a server, a
+#: cluster, several processes or ../shared: see the module docstring)
+RUNNABLE_PAGES = {"README.md", "domain-format.md", "service.md", "missions.md"}
+
+
+def test_the_docs_have_runnable_examples_that_show_their_output():
+    assert {e.doc.name for e in ALL} >= RUNNABLE_PAGES
     assert {e.lang for e in ALL} == {"sh", "python"}
+    assert [e.id for e in ALL if e.expected is None] == []
 
 
 @pytest.mark.parametrize("ex", ALL, ids=[e.id for e in ALL])
 def test_example_runs_and_prints_what_the_docs_show(ex: Example):
     r = run(ex)
     assert r.returncode == 0, f"{ex.id} exited {r.returncode}:\n{r.stderr[-2000:]}"
-    if ex.expected is not None:
+    if ex.expected is not None:  # (always, by the test above)
         assert matches(ex.expected, r.stdout), (
             f"{ex.id}: output differs from the docs\n--- docs\n{ex.expected}\n--- got\n{r.stdout}"
         )

@@ -84,9 +84,12 @@ async def create_mission(
         raise ApiError(429, "overloaded", str(exc), headers={"Retry-After": "5"}) from None
     except MissionError as exc:
         raise invalid(exc.details()) from None
-    if body.deprecations:  # 'algorithm' is the old name of 'stage1'
+    warnings = body.deprecations  # e.g. 'algorithm', the old name of 'stage1'
+    if warnings:
         response.headers[DEPRECATION_HEADER] = "true"
-    return MissionCreated(**m.info().model_dump(), credentials=_credentials(mgr, m))
+    return MissionCreated(
+        **m.info().model_dump(), credentials=_credentials(mgr, m), warnings=warnings
+    )
 
 
 @router.get("/missions", response_model=MissionPage, responses={503: _503})
