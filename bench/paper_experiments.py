@@ -52,7 +52,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from bench.paper_report import write_results_md
+from bench.paper_report import STAGE1, write_results_md  # STAGE1: the registry's
 from bench.paper_tasks import KNOBS
 from bench.paper_tasks import solve_stage2 as solve_stage2  # re-exported: tests import it here
 from bench.sweep import Run, ray_session, run_sweep
@@ -62,7 +62,6 @@ RESULTS = ROOT / "bench" / "results"
 FIGURES = ROOT / "docs" / "figures"
 DOMAINS = ("salp", "warehouse", "forestfire")
 HARDWARE = ("salp-hardware", "warehouse-hardware")
-STAGE1 = ("cimop", "arvi", "saia")
 STAGE2 = ("lcbs", "lcbs-plain", "bbmocbs-1", "mocbs", "scalarized")
 ABLATION = ("lcbs", *(f"lcbs-no-{k}" for k in KNOBS), "lcbs-plain")
 REDUNDANT_PCTS = (0, 20, 40, 60)

@@ -15,11 +15,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+from planner.algorithms import Stage1
+
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "results.md"
 #: the hand-written closing note (per figure: where ours agrees with the paper, where not,
 #: and why), appended verbatim; it is reviewed against the numbers at every rerun
 NOTES = Path(__file__).with_name("paper_notes.md")
-STAGE1 = ("cimop", "arvi", "saia")
+#: the stage-1 policies, in the registry's order (:mod:`planner.algorithms`)
+STAGE1 = tuple(s.value for s in Stage1)
 NOT_GIVEN = "not stated numerically"
 NOT_RUN = "not measured"
 

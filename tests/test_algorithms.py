@@ -185,6 +185,14 @@ def test_bench_dispatches_through_the_registry():
         bench_solve(problem, (0,), "bbmocbs-x", 1.0)
 
 
+def test_bench_takes_its_algorithm_names_from_the_registry():
+    from bench import paper_experiments, paper_report
+
+    assert paper_experiments.STAGE1 == paper_report.STAGE1 == tuple(s.value for s in Stage1)
+    for name in paper_experiments.STAGE2:  # lcbs-<knob> are LCBS ablations of bench/
+        assert name.startswith("lcbs-") or str(parse_stage2(name)) == name
+
+
 # -- one vocabulary (issue #18) -------------------------------------------------------------
 def test_order_by_names_or_indices_on_the_command_line(files):
     by_name = json.loads(cli("plan", *files, "--order", "coral,time", "--json")[1])
