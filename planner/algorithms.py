@@ -48,7 +48,7 @@ from planner.validate import Violation, validate_plan
 if TYPE_CHECKING:
     from planner.anytime import Progress
     from planner.domain import Domain
-    from planner.executor import Stage1Policy
+    from planner.inference import Stage1Policy
     from planner.lcbs import LcbsConfig
 
 

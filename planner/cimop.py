@@ -50,15 +50,10 @@ from dataclasses import dataclass, field
 
 from planner.belief import Belief, entropy_reduction
 from planner.domain import Domain
-from planner.executor import (
-    InferenceResult,
-    InferenceState,
-    Limits,
-    Targets,
-    run_inference,
-)
 from planner.grid import XY, Grid
+from planner.inference import InferenceResult, InferenceState, Targets, run_inference
 from planner.observation import expected_information_gain
+from planner.world import Limits
 
 EPS = 1e-9
 MAX_PERMUTED_TEAM = 6

@@ -72,8 +72,8 @@ from planner.budget import Budget, BudgetExceeded
 from planner.cimop import DistanceCache
 from planner.domain import Domain
 from planner.errors import InvalidProblem
-from planner.executor import InferenceState, Targets
 from planner.grid import Grid
+from planner.inference import InferenceState, Targets
 from planner.result import StopReason
 from planner.stage1_info import (
     Info,

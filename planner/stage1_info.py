@@ -60,8 +60,8 @@ from dataclasses import dataclass
 from planner.belief import Belief, observe
 from planner.cimop import DistanceCache
 from planner.domain import Domain
-from planner.executor import Targets
 from planner.grid import XY, Grid
+from planner.inference import Targets
 from planner.result import StopReason
 
 Info = tuple[int, ...]  #: per context index: bitmask of the posterior support (0: b(c) = 0)
