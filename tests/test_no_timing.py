@@ -7,8 +7,9 @@ An AST scan of every file under ``tests/``: an ``assert`` whose test orders (``<
 (``time.perf_counter()``, ``time.monotonic()``, ``time.time()``, ...), a name assigned from
 one in the same module (``t0``, ``elapsed = time.perf_counter() - t0``), or a name,
 attribute or string key that reads as a duration (``elapsed``, ``seconds``, ``latency``,
-``p50_ms``, ...). Allowed: the hang guard of a wait loop, ``assert time.monotonic() <
-deadline, "... never happened"``, which fails only when the awaited event never comes.
+``p50_ms``, a percentile ``p95``, ``fps``, ...). Allowed: the hang guard of a wait loop,
+``assert time.monotonic() < deadline, "... never happened"``, which fails only when the
+awaited event never comes.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ CLOCKS = frozenset(
         "thread_time",
     }
 )
-DURATION = re.compile(r"elapsed|duration|latency|seconds|took|_ms$|_s$", re.I)
+DURATION = re.compile(r"elapsed|duration|latency|seconds|took|fps|^p\d\d|_ms$|_s$", re.I)
 ORDER = (ast.Lt, ast.LtE, ast.Gt, ast.GtE)
 
 
@@ -141,6 +142,7 @@ def test_no_test_asserts_timing(path: Path):
         "assert res.stats.seconds < 0.3",
         "assert 10 > time.time() - start",
         "assert p50_ms < 34 and work < 10",
+        "assert frames['p95'] < 10",
         "def f():\n    t0 = time.monotonic()\n    assert ok and time.monotonic() - t0 < 5",
     ],
 )
