@@ -65,6 +65,19 @@ def examples(doc: Path) -> list[Example]:
 ALL = [e for d in DOCS for e in examples(d)]
 
 
+def unmarked(doc: Path) -> list[tuple[int, str]]:
+    """(line, the paragraph before it) of each shell or Python block not marked runnable."""
+    text = doc.read_text()
+    out, prev_end = [], 0
+    for m in FENCE.finditer(text):
+        info = m.group(1).split()
+        if info[:1] in (["sh"], ["python"]) and "runnable" not in info:
+            before = [p for p in text[prev_end : m.start()].split("\n\n") if p.strip()]
+            out.append((text.count("\n", 0, m.start()) + 1, before[-1] if before else ""))
+        prev_end = m.end()
+    return out
+
+
 def matches(expected: str, actual: str) -> bool:
     """``actual`` fits ``expected``, where ``...`` is any text (a line of it: any lines)."""
     parts = []
@@ -98,6 +111,15 @@ def test_the_docs_have_runnable_examples_that_show_their_output():
     assert {e.doc.name for e in ALL} >= RUNNABLE_PAGES
     assert {e.lang for e in ALL} == {"sh", "python"}
     assert [e.id for e in ALL if e.expected is None] == []
+
+
+@pytest.mark.parametrize("page", sorted(RUNNABLE_PAGES))
+def test_an_example_that_is_not_run_says_so(page: str):
+    """On the pages with runnable examples, a shell or Python block left unmarked says, in
+    the paragraph just before it, that it is not run (and why)."""
+    doc = next(d for d in DOCS if d.name == page)
+    silent = [line for line, before in unmarked(doc) if "not run" not in before]
+    assert silent == [], f"{page}: blocks at lines {silent} are neither runnable nor say why"
 
 
 @pytest.mark.parametrize("ex", ALL, ids=[e.id for e in ALL])
