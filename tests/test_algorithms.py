@@ -185,6 +185,14 @@ def test_bench_dispatches_through_the_registry():
         bench_solve(problem, (0,), "bbmocbs-x", 1.0)
 
 
+def test_bench_takes_its_algorithm_names_from_the_registry():
+    from bench import paper_experiments, paper_report
+
+    assert paper_experiments.STAGE1 == paper_report.STAGE1 == tuple(s.value for s in Stage1)
+    for name in paper_experiments.STAGE2:  # lcbs-<knob> are LCBS ablations of bench/
+        assert name.startswith("lcbs-") or str(parse_stage2(name)) == name
+
+
 # -- one vocabulary (issue #18) -------------------------------------------------------------
 def test_order_by_names_or_indices_on_the_command_line(files):
     by_name = json.loads(cli("plan", *files, "--order", "coral,time", "--json")[1])
@@ -206,6 +214,26 @@ def test_infer_speaks_stage1_and_accepts_algorithm_with_a_warning(api):
     assert old.json()["warnings"] == ["field 'algorithm' is deprecated; use 'stage1'"]
     both = api.post("/infer", json={"domain": domain, "algorithm": "arvi", "stage1": "saia"})
     assert both.status_code == 422
+
+
+def test_missions_accept_algorithm_with_a_warning_in_the_body(api):
+    """The old spelling on /missions is named in the answer's ``warnings``, not only in the
+    ``Deprecation`` header (which a client that reads bodies never sees)."""
+    made = []
+    try:
+        old = api.post("/missions", json={"domain": "salp-hardware", "algorithm": "arvi"})
+        assert old.status_code == 201, old.text
+        made.append(old.json()["id"])
+        assert old.headers["Deprecation"] == "true"
+        assert old.json()["warnings"] == ["field 'algorithm' is deprecated; use 'stage1'"]
+        assert old.json()["stage1"] == old.json()["algorithm"] == "arvi"
+        new = api.post("/missions", json={"domain": "salp-hardware", "stage1": "arvi"})
+        assert new.status_code == 201, new.text
+        made.append(new.json()["id"])
+        assert "Deprecation" not in new.headers and new.json()["warnings"] == []
+    finally:
+        for mission in made:
+            api.request("DELETE", f"/missions/{mission}")
 
 
 def test_missions_speak_stage1_and_report_one_cost_type():
