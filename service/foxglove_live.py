@@ -6,7 +6,8 @@ the opening handshake (its ``ServerListener`` is told of subscriptions after a c
 connected and has been sent ``serverInfo`` and the channel list; its ``Client`` carries only
 an id), and it listens on TCP only, so a relay in front of it would talk to a port any local
 user could reach as well. So this module speaks the published protocol itself
-(``foxglove.websocket.v1``, also offered as ``foxglove.sdk.v1``: ``serverInfo``,
+(``foxglove.websocket.v1``; also accepted under the SDK's name ``foxglove.sdk.v1``, the
+same protocol so far, which newer Foxglove apps and bridges ask for: ``serverInfo``,
 ``advertise``/``unadvertise``, ``subscribe``/``unsubscribe``, binary message data) on the
 ``websockets`` library, and takes from the SDK what it is for: the message types, their
 protobuf encoding and their schemas (through :mod:`service.foxglove_scene`, the mapping the

@@ -113,6 +113,11 @@ def test_a_connection_needs_a_token_before_any_data(tmp_path: Path) -> None:
                         assert reply["op"] == "status" and reply["level"] >= 1, (junk, reply)
                     await ws.send('{"op": "unsubscribe", "subscriptionIds": [7, "x"]}')
                     await ws.ping()
+            # the SDK's name of the protocol is taken too (newer apps offer it)
+            sdk = "foxglove.sdk.v1"
+            async with connect(f"{base}/?token={VIEWER}", subprotocols=[sdk]) as ws:
+                assert ws.subprotocol == sdk
+                assert json.loads(await asyncio.wait_for(ws.recv(), 10))["op"] == "serverInfo"
 
         asyncio.run(go())
         fleet.stop_service()
