@@ -249,9 +249,9 @@ def test_closed_pool_leaves_no_semaphore_behind():
     from service.pool import SolverPool
 
     def semaphores() -> set[int]:
-        return {
-            id(o) for o in gc.get_objects() if isinstance(o, multiprocessing.synchronize.SemLock)
-        }
+        # type(), not isinstance(): a dead weak proxy in gc.get_objects() raises on isinstance
+        lock = multiprocessing.synchronize.SemLock
+        return {id(o) for o in gc.get_objects() if issubclass(type(o), lock)}
 
     before = semaphores()
 
