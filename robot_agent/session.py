@@ -37,6 +37,8 @@ def client_config(
     if credential is not None:
         login = {"user": credential.user, "password": credential.password}
         conf.insert_json5("transport/auth/usrpwd", json.dumps(login))
+        # the hub lets this login use only keys under its namespace
+        conf.insert_json5("namespace", json.dumps(credential.namespace))
     if tls is not None:
         conf.insert_json5("transport/link/tls", json.dumps(tls.link_config(listen=False)))
     return conf

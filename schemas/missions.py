@@ -217,6 +217,9 @@ class MissionInfo(Model):
     updated: Stamp
 
 
+HUB_NAMESPACE = "mrcussp/hub"  #: robots' logins each have a key namespace below it
+
+
 class ZenohCredential(Model):
     """One robot's zenoh login on the service's hub (``mrcussp agent --credentials FILE``
     reads this document). Issued when the mission is created; valid until it ends."""
@@ -226,6 +229,12 @@ class ZenohCredential(Model):
     robot: Name
     user: Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.\-]+$")]
     password: Annotated[str, Field(min_length=16, max_length=128)]
+
+    @property
+    def namespace(self) -> str:
+        """The key namespace the hub confines this login to (``mrcussp/hub/<user>``): the
+        agent's session sets it as its zenoh ``namespace``, so its keys stay as written."""
+        return f"{HUB_NAMESPACE}/{self.user}"
 
 
 class ZenohTls(Model):

@@ -120,6 +120,7 @@ async def open_missions(app: FastAPI, settings: Settings, pool: SolverPool) -> N
         authenticate=authenticate,
         tls=tls,
         login=login,
+        keyring=keyring,  # the same pool as the manager's: the hub's dictionary is its logins
     )
     store = MissionStore(settings.missions_db)
     config = MissionConfig(

@@ -299,6 +299,11 @@ class MissionManager:
             raise MissionError(
                 f"{len(ids)} robots; {label} defines {dom.max_robots}", "body.robots"
             )
+        if self.keyring is not None and self.keyring.room() < len(ids):
+            raise TooManyMissions(  # each robot takes a hub login slot never issued before
+                f"the hub has {self.keyring.room()} zenoh login slots left for"
+                f" {len(ids)} robots; a new set starts when no mission is unfinished"
+            )
         if req.true_context is not None and req.true_context not in dom.context_names:
             raise MissionError(
                 f"unknown context {req.true_context!r}; have {list(dom.context_names)}",

@@ -19,7 +19,7 @@ from robot_agent.launch import free_port
 from robot_agent.session import client_config
 from schemas.missions import ZenohTls
 from service.zenoh_hub import Hub
-from tests.security.test_zenoh_hub_acl import Got, cred, eventually, pose
+from tests.security.test_zenoh_hub_acl import Got, cred, eventually, keys, pose
 
 pytestmark = [
     pytest.mark.timeout(60),
@@ -97,14 +97,17 @@ def test_mutual_tls_refuses_clients_without_a_signed_certificate(tmp_path: Path)
     endpoint = f"tls/localhost:{free_port()}"
 
     async def go() -> None:
-        h = Hub(endpoint, tls=hub_tls)
+        ring = keys()
+        h = Hub(endpoint, tls=hub_tls, keyring=ring)
         got = Got()
-        await h.open(got, {("m1", "r0"): cred("r0")})
+        await h.open(got, {("m1", "r0"): cred("r0", ring=ring)})
         sessions: list[Any] = []
         try:
 
             def connect(tls: ZenohTls | None, login: bool = True) -> Any:
-                conf = client_config(endpoint, credential=cred("r0") if login else None, tls=tls)
+                conf = client_config(
+                    endpoint, credential=cred("r0", ring=ring) if login else None, tls=tls
+                )
                 s = zenoh.open(conf)
                 sessions.append(s)
                 return s
