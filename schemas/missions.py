@@ -206,6 +206,9 @@ class MissionInfo(Model):
     robots: list[RobotInfo]
     lost: list[str]
     replans: int
+    owner: str | None = Field(
+        default=None, description="the name of the token that created it (none: no auth)"
+    )
     costs: dict[str, list[Number]] = Field(
         default_factory=dict,
         description="per robot, executed stage-2 cost vector (int for an integral objective)",

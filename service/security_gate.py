@@ -61,22 +61,39 @@ def cookie(headers: dict[str, str], name: str) -> str | None:
     return None
 
 
-#: Headers the routes read as numbers, and the digits they may have (SSE resume ids).
-NUMERIC_HEADERS = {"last-event-id": 18}
+EVENT_ID_DIGITS = 18  #: an event id fits an int64
+
+
+def event_id(value: str | None) -> int:
+    """``Last-Event-ID``: the sequence number a stream resumes after (0: from the start,
+    when absent or empty). Anything but a decimal of at most 18 digits raises
+    ``ValueError``. The one rule: the gate answers 422 with it, the events route reads it.
+
+    >>> event_id(None), event_id(""), event_id("42")
+    (0, 0, 42)
+    >>> event_id("12abc")
+    Traceback (most recent call last):
+    ValueError: '12abc' is not an event id (a decimal of at most 18 digits)
+    """
+    if not value:
+        return 0
+    if not (value.isascii() and value.isdigit() and len(value) <= EVENT_ID_DIGITS):
+        shown = value[:20] + ("..." if len(value) > 20 else "")
+        raise ValueError(f"{shown!r} is not an event id (a decimal of at most 18 digits)")
+    return int(value)
+
+
+#: Headers the routes read as numbers, and their parsers (each raises ``ValueError``).
+NUMERIC_HEADERS = {"last-event-id": event_id}
 
 
 def bad_header(headers: dict[str, str]) -> Denial | None:
-    """A 422 for a numeric header that is not a short decimal (parsed safely here, once)."""
-    for name, digits in NUMERIC_HEADERS.items():
-        v = headers.get(name)
-        if v is not None and v and not (v.isascii() and v.isdigit() and len(v) <= digits):
-            shown = v[:20] + ("..." if len(v) > 20 else "")
-            return Denial(
-                422,
-                "invalid_request",
-                f"{shown!r} is not an event id (a decimal of at most {digits} digits)",
-                field=f"header.{name}",
-            )
+    """A 422 for a numeric header its parser refuses (parsed safely here, before the route)."""
+    for name, parse in NUMERIC_HEADERS.items():
+        try:
+            parse(headers.get(name))
+        except ValueError as exc:
+            return Denial(422, "invalid_request", str(exc), field=f"header.{name}")
     return None
 
 

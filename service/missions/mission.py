@@ -297,6 +297,7 @@ class MissionBase:
         h = entropy(self.b)
         return MissionInfo(
             id=st.id,
+            owner=st.owner,
             domain=st.domain,
             stage1=st.algorithm,
             algorithm=st.algorithm,

@@ -13,7 +13,7 @@ from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi import Path as PathParam
 from fastapi.responses import StreamingResponse
 
-from schemas.common import DEPRECATION_HEADER, ErrorResponse
+from schemas.common import DEPRECATION_HEADER, ErrorDetail, ErrorResponse
 from schemas.missions import (
     MissionCreated,
     MissionInfo,
@@ -25,6 +25,7 @@ from service.deps import SettingsDep
 from service.errors import ApiError, invalid
 from service.missions import Mission, MissionError, MissionManager, TooManyMissions, TooManyStreams
 from service.recording import MCAP, record_mission
+from service.security_gate import event_id
 
 router = APIRouter(tags=["missions"])
 
@@ -134,14 +135,6 @@ async def mission_credentials(
     return _credentials(mgr, m) or {}
 
 
-def _after(last_event_id: str | None) -> int:
-    """The ``Last-Event-ID`` header as a sequence number (anything else: from the start)."""
-    v = (last_event_id or "").strip()
-    if not v or len(v) > 18 or not v.isascii() or not v.isdigit():
-        return 0
-    return int(v)
-
-
 @router.get(
     "/missions/{mission_id}/recording.mcap",
     response_class=Response,
@@ -174,6 +167,10 @@ async def mission_events(
     """Server-sent events: history after ``Last-Event-ID`` (persisted events carry an id),
     then live poses (the latest per robot, for a slow client), plans, observations, belief
     updates, losses, faults and status changes; the stream ends with the final status."""
+    try:  # (the security gate has answered 422 already, by the same rule)
+        after = event_id(last_event_id)
+    except ValueError as exc:
+        raise invalid([ErrorDetail(field="header.last-event-id", reason=str(exc))]) from None
     m = await _get(_manager(request), mission_id)
     try:
         m.log.check_capacity()
@@ -182,7 +179,7 @@ async def mission_events(
 
     async def body() -> AsyncIterator[bytes]:
         try:  # opened here, so that a stream never started holds no reader
-            reader = m.log.open_reader(_after(last_event_id))
+            reader = m.log.open_reader(after)
         except TooManyStreams:
             return
         try:

@@ -124,9 +124,12 @@ class InProcess:
 
 
 @contextlib.contextmanager
-def in_process(settings: Settings, token: str | None = ADMIN) -> Iterator[InProcess]:
-    """The app in process; every request carries ``token`` (default: the admin's)."""
-    app = create_app(settings, make_tokens())
+def in_process(
+    settings: Settings, token: str | None = ADMIN, tokens: TokenTable | None = None
+) -> Iterator[InProcess]:
+    """The app in process; every request carries ``token`` (default: the admin's);
+    ``tokens``: the token table (default: the test tokens, one per role)."""
+    app = create_app(settings, tokens or make_tokens())
     with start_blocking_portal() as portal:
         with portal.wrap_async_context_manager(app.router.lifespan_context(app)):
             client = httpx.AsyncClient(
