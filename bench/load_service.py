@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import json
 import multiprocessing
 import os
@@ -363,7 +364,13 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "benchmark": "load_service",
         "when": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "load_average": list(os.getloadavg()),
+            # the server's HTTP parser: uvicorn picks httptools when it is installed
+            "http": "httptools" if importlib.util.find_spec("httptools") else "h11",
+        },
         "server_workers": health["pool"]["workers"],
         "overhead": overhead,
         "load": loaded,

@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import importlib.util
 import json
+import os
 import random
 import statistics
 import sys
@@ -241,7 +243,14 @@ def sse(args: argparse.Namespace) -> dict[str, Any]:
         # 1,000 clients of one token connect at once: past its request-rate bucket
         "MRCUSSP_RATE_BURST": "5000",
     }
-    out: dict[str, Any] = {"clients": args.clients, "robots": args.robots, "rate": args.rate}
+    out: dict[str, Any] = {
+        "clients": args.clients,
+        "robots": args.robots,
+        "rate": args.rate,
+        "load_average": list(os.getloadavg()),
+        # the service's HTTP parser: uvicorn picks httptools when it is installed
+        "http": "httptools" if importlib.util.find_spec("httptools") else "h11",
+    }
     with Fleet(work, env=env) as fleet:
         fleet.start_service()
         mission = "sse"

@@ -25,11 +25,14 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
+import logging
 import os
 import secrets
 from pathlib import Path
 
 from schemas.missions import ZenohCredential
+
+log = logging.getLogger("service.zenoh")
 
 SLOTS = 4096  #: logins in the pool (the default caps allow 64 missions of 64 robots)
 
@@ -51,8 +54,14 @@ class Keyring:
         self.generation = secrets.token_hex(8)
         self._next = 0  #: slots 0 .. _next-1 were issued in this generation
         self._held: dict[tuple[str, str], int] = {}
+        self.problem: str | None = None  #: why the slots file was set aside, if it was
         if slots_file is not None and slots_file.exists():
-            self._read(slots_file)
+            try:
+                self._read(slots_file)
+            except ValueError as exc:  # a new generation: the agents still running need
+                self.problem = str(exc)  # their missions' credentials again
+                os.replace(slots_file, slots_file.with_name(slots_file.name + ".bad"))
+                log.error("zenoh slots file set aside", extra={"why": self.problem})
 
     @classmethod
     def from_file(cls, path: str | Path, slots: int = SLOTS) -> Keyring:

@@ -26,7 +26,11 @@ from schemas.missions import TERMINAL
 Event = dict[str, Any]
 
 KEEPALIVE = 10.0  #: seconds of silence after which a reader gets a keepalive event
-MIN_INTERVAL = 0.25  #: seconds between two looks of one reader at the log
+MIN_INTERVAL = 0.25  #: seconds between two looks of one reader at the log (at least)
+#: looks per second of every reader of the service together, at most: past
+#: ``WRITE_RATE * MIN_INTERVAL`` readers each looks less often (1,000 readers: every 0.5 s),
+#: so that their writes cannot crowd the event loop (each pose is still the latest)
+WRITE_RATE = 2000.0
 
 
 class TooManyStreams(Exception):
@@ -128,7 +132,8 @@ class EventLog:
         live ones, until a final ``status`` event (``finished()``: the mission has ended).
 
         After the first chunk (at once) a reader looks at the log every
-        :data:`MIN_INTERVAL` seconds, at a phase of its own, and writes what came meanwhile
+        :data:`MIN_INTERVAL` seconds (longer with many readers: :data:`WRITE_RATE`), at a
+        phase of its own, and writes what came meanwhile
         in one chunk; poses that arrive in between replace each other. Nothing wakes all
         readers at once, so 1,000 of them cost a steady trickle of small writes, not a burst
         per event; a reader costs the same however many poses are sent."""
@@ -154,7 +159,8 @@ class EventLog:
                 elif quiet >= KEEPALIVE:
                     quiet = 0.0
                     yield frame({"type": "keepalive", "data": {}})
-                pause = random.uniform(0.0, MIN_INTERVAL) if first else MIN_INTERVAL
+                every = max(MIN_INTERVAL, self.limits.open / WRITE_RATE)
+                pause = random.uniform(0.0, every) if first else every
                 first = False
                 quiet += pause
                 await asyncio.sleep(pause)

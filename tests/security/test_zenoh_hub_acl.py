@@ -350,3 +350,12 @@ def test_a_released_slot_is_never_issued_again_in_its_generation(tmp_path: Any) 
     again.retain(set())
     assert again.rotate() and again.room() == 3
     assert again.credential("m3", "r0").user not in {a.user, b.user}
+
+
+def test_an_unreadable_slots_file_is_set_aside_not_fatal(tmp_path: Any) -> None:
+    ring = Keyring.from_file(tmp_path / "secret", slots=3)
+    ring.credential("m1", "r0")
+    (tmp_path / "secret-slots.json").write_text('{"generation": "g", "next": 9, "held": []}')
+    again = Keyring.from_file(tmp_path / "secret", slots=3)
+    assert again.problem is not None and "does not fit" in again.problem
+    assert (tmp_path / "secret-slots.json.bad").exists() and again.room() == 3
