@@ -45,6 +45,10 @@ class MissionSettings(BaseSettings):
     #: file of the secret the robots' credentials derive from (default: beside the
     #: mission database; created 0600 on first use)
     zenoh_secret_file: str = ""
+    #: robots' login slots in the hub's pool (each robot of a mission takes one; the hub's
+    #: open time and memory grow with it: about 0.8 s and 24 MB for 1,024, 1.5 s and 54 MB
+    #: for 4,096, measured on the loaded 2-core machine)
+    zenoh_slots: int = Field(default=4096, ge=1, le=65_536)
     #: mutual TLS of the hub (PEM files; the listen endpoint is then ``tls/HOST:PORT``)
     zenoh_tls_ca: str = ""
     zenoh_tls_cert: str = ""
@@ -105,7 +109,7 @@ async def open_missions(app: FastAPI, settings: Settings, pool: SolverPool) -> N
                 os.path.dirname(os.path.abspath(settings.missions_db)), "zenoh-secret"
             )
             try:
-                keyring = Keyring.from_file(secret)
+                keyring = Keyring.from_file(secret, slots=ms.zenoh_slots)
             except OSError as exc:
                 raise ValueError(f"cannot read or create the secret {secret}: {exc}") from None
     except (ValueError, OSError) as exc:

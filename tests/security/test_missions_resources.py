@@ -186,3 +186,19 @@ def test_a_restart_loads_the_unfinished_missions_only(
             await again.close()
 
     asyncio.run(go())
+
+
+def test_missions_past_the_hubs_login_slots_are_429(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each robot takes a login slot never issued before in the pool's generation: a
+    mission with more robots than slots left is 429, not a 500 (and takes none)."""
+    monkeypatch.setenv("MRCUSSP_ZENOH_SLOTS", "8")
+    with in_process(settings(tmp_path / "m.db")) as c:
+        assert c.app.state.hub.keyring.slots == 8
+        assert c.request("POST", "/missions", json={"domain": "salp-hardware"}).status_code == 201
+        r = c.request("POST", "/missions", json={"domain": "salp-hardware"})  # 5 > 3 left
+        assert r.status_code == 429 and "login slots" in r.json()["message"], r.text
+        assert c.app.state.hub.keyring.room() == 3
+        r = c.request("POST", "/missions", json={"domain": "salp-hardware", "robots": 3})
+        assert r.status_code == 201, r.text
