@@ -240,6 +240,9 @@ class MissionInfo(Model):
     robots: list[RobotInfo]
     lost: list[str]
     replans: int
+    owner: str | None = Field(
+        default=None, description="the name of the token that created it (none: no auth)"
+    )
     costs: dict[str, list[Number]] = Field(
         default_factory=dict,
         description="per robot, executed stage-2 cost vector (int for an integral objective)",
@@ -251,6 +254,9 @@ class MissionInfo(Model):
     updated: Stamp
 
 
+HUB_NAMESPACE = "mrcussp/hub"  #: robots' logins each have a key namespace below it
+
+
 class ZenohCredential(Model):
     """One robot's zenoh login on the service's hub (``mrcussp agent --credentials FILE``
     reads this document). Issued when the mission is created; valid until it ends."""
@@ -260,6 +266,12 @@ class ZenohCredential(Model):
     robot: Name
     user: Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.\-]+$")]
     password: Annotated[str, Field(min_length=16, max_length=128)]
+
+    @property
+    def namespace(self) -> str:
+        """The key namespace the hub confines this login to (``mrcussp/hub/<user>``): the
+        agent's session sets it as its zenoh ``namespace``, so its keys stay as written."""
+        return f"{HUB_NAMESPACE}/{self.user}"
 
 
 class ZenohTls(Model):
