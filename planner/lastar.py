@@ -50,6 +50,7 @@ import heapq
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from planner import _kernel
 from planner.budget import Budget
 from planner.constraints import EMPTY_TABLE, AgentConstraints, ConflictTable
 from planner.costs import CostModel, LexOrder, Packing
@@ -123,6 +124,10 @@ class LowLevelEnv:
     _succ: dict[tuple[int, bool], list[tuple[Successor, ...]]] = field(
         default_factory=dict, repr=False
     )
+    #: the compiled kernel's graph (``False``: not built yet; ``None``: the kernel cannot
+    #: run this packing) and its per-goal tables, keyed like ``_succ``
+    _kgraph: object = field(default=False, repr=False)
+    _ktab: dict[tuple[int, bool], object] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         cm = self.costs if self.costs is not None else CostModel.unit(self.grid)
@@ -176,6 +181,21 @@ class LowLevelEnv:
             self._succ[key] = table
         return table
 
+    def kernel_table(self, goal: int, relaxed: bool = False) -> object | None:
+        """The compiled kernel's table for ``goal`` (what :meth:`successors` is to the
+        Python search), or ``None`` when the kernel cannot run this packing."""
+        if self._kgraph is False:
+            self._kgraph = _kernel.graph(self.grid, self.packing)
+        if self._kgraph is None:
+            return None
+        relaxed = relaxed and self.can_relax
+        key = (goal, relaxed)
+        tab = self._ktab.get(key)
+        if tab is None:
+            tab = _kernel.extension().table(self._kgraph, goal, relaxed)
+            self._ktab[key] = tab
+        return tab
+
     def distance(self, a: int, b: int) -> int | None:
         """Packed static cost-to-go from ``a`` to ``b`` (``None`` when unreachable)."""
         return self.heuristic(b)[a]
@@ -215,7 +235,68 @@ def plan_single(
 
     ``relaxed``: optimal in every tier but the last, fewest conflicts among those (module
     docstring). Raises :class:`planner.budget.BudgetExceeded` when ``budget`` runs out.
+    Runs the compiled kernel when it is built and enabled (:mod:`planner._kernel`), else
+    :func:`plan_single_python`; both return the same result.
     """
+    if _kernel.ENABLED:
+        tab = env.kernel_table(goal, relaxed)
+        if tab is not None:
+            return plan_single_kernel(env, tab, start, cons, table, budget)
+    return plan_single_python(env, start, goal, cons, table, budget, relaxed)
+
+
+def plan_single_kernel(
+    env: LowLevelEnv,
+    tab: object,
+    start: int,
+    cons: AgentConstraints | None = None,
+    table: ConflictTable = EMPTY_TABLE,
+    budget: Budget | None = None,
+) -> SinglePath | None:
+    """:func:`plan_single_python` in C, on the kernel table ``tab`` of one goal and ranking
+    (:meth:`LowLevelEnv.kernel_table`): the same expansions in the same order."""
+    if cons is None:  # no constraint mentions the goal: the goal cell does not matter
+        cons = AgentConstraints.compile((), env.grid.size, -1)
+    out = _kernel.extension().plan(
+        tab,
+        start,
+        cons.vertex,
+        cons.edge,
+        cons.ranges,
+        cons.min_finish,
+        cons.goal_vertex_last,
+        cons.last_time,
+        table.vertex,
+        table.edge,
+        table.parked,
+        table.last_time,
+        max(cons.last_time, table.last_time) + 1,
+        env.horizon if env.horizon is not None else -1,
+        None if budget is None else budget.charge,
+        CHECK_EVERY,
+    )
+    if out is None:
+        return None
+    cells, words, conflicts, uncharged, pruned = out
+    if budget is not None:
+        budget.charge(uncharged)
+    if pruned:
+        env.horizon_hits += 1
+    if cells is None:
+        return None
+    return SinglePath(cells, _kernel.pack(env.packing, words), conflicts)
+
+
+def plan_single_python(
+    env: LowLevelEnv,
+    start: int,
+    goal: int,
+    cons: AgentConstraints | None = None,
+    table: ConflictTable = EMPTY_TABLE,
+    budget: Budget | None = None,
+    relaxed: bool = False,
+) -> SinglePath | None:
+    """The pure-Python LA* (the reference the compiled kernel is tested equal to)."""
     grid = env.grid
     size = grid.size
     if cons is None:

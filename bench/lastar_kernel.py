@@ -1,0 +1,102 @@
+"""What the compiled LA* kernel buys: the same work under either implementation.
+
+    python -m bench.lastar_kernel searches [--map room-32-32-4] [--robots 20] [--queries 200]
+    python -m bench.lastar_kernel solve MAP K OBJECTIVES INSTANCE [--budget 30]
+
+Run each command twice, once with ``MRCUSSP_KERNEL=python`` and once without, and compare
+whole-process times (the kernel and the Python search do the same expansions, so the
+printed counts must agree; a difference is a bug).
+
+* ``searches``: LA* alone. ``--queries`` single-robot searches between the start and goal of
+  the first ``--robots`` rows of ``<map>-even-1.scen`` (cycling), each against the conflict
+  table of the other robots' unconstrained paths and vertex constraints on every third
+  step of its own (so it must wait or detour), under one and three objectives (the
+  three-objective layers as in :mod:`bench.lcbs_movingai`). Prints the number of searches,
+  expansions and a checksum of the costs.
+* ``solve``: one LCBS solve of :func:`bench.lcbs_movingai.build_problem`'s instance; prints
+  status, total, CT nodes and low-level searches.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from bench.lcbs_movingai import Run, build_problem
+
+
+def searches(map_name: str, robots: int, queries: int) -> str:
+    from planner import _kernel
+    from planner.budget import Budget
+    from planner.constraints import AgentConstraints, ConflictTable, Constraint, Kind
+    from planner.lastar import LowLevelEnv, plan_single
+
+    out = [f"kernel={_kernel.ENABLED}"]
+    for objectives in (1, 3):
+        p = build_problem(Run(map_name, robots, objectives, 1, 30.0))
+        env = LowLevelEnv(p.grid, p.costs.order(), p.costs)
+        starts = [p.grid.cell(s) for s in p.starts]
+        goals = [p.grid.cell(g) for g in p.goals]
+        free = [plan_single(env, s, g) for s, g in zip(starts, goals, strict=True)]
+        paths = [sp.cells for sp in free if sp is not None]
+        jobs = []
+        for i in range(len(paths)):
+            others = [pa for j, pa in enumerate(paths) if j != i]
+            table = ConflictTable.build(others, p.grid.size)
+            cons = [Constraint(Kind.VERTEX, i, t, v) for t, v in enumerate(paths[i]) if t % 3 == 1]
+            jobs.append((i, AgentConstraints.compile(cons, p.grid.size, goals[i]), table))
+        budget = Budget()
+        total = 0
+        t0 = time.perf_counter()
+        for q in range(queries):
+            i, ac, table = jobs[q % len(jobs)]
+            sp = plan_single(env, starts[i], goals[i], ac, table, budget, relaxed=q % 2 == 1)
+            total += 0 if sp is None else sp.cost + sp.conflicts
+        secs = time.perf_counter() - t0
+        out.append(
+            f"{objectives} obj: {queries} searches, {budget.expansions} expansions,"
+            f" checksum {total}, {secs:.2f} s"
+        )
+    return "\n".join(out)
+
+
+def solve(map_name: str, k: int, objectives: int, instance: int, budget: float) -> str:
+    from planner import _kernel, lcbs
+
+    p = build_problem(Run(map_name, k, objectives, instance, budget))
+    t0 = time.perf_counter()
+    res = lcbs(p, time_limit=budget)
+    secs = time.perf_counter() - t0
+    return (
+        f"kernel={_kernel.ENABLED} {map_name} k={k} obj={objectives} #{instance}:"
+        f" {res.status.value} total={list(res.total)} ct={res.stats.ct_expanded}"
+        f" low={res.stats.low_level_searches} {secs:.2f} s"
+    )
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("searches")
+    s.add_argument("--map", default="room-32-32-4")
+    s.add_argument("--robots", type=int, default=20)
+    s.add_argument("--queries", type=int, default=200)
+    v = sub.add_parser("solve")
+    v.add_argument("map")
+    v.add_argument("k", type=int)
+    v.add_argument("objectives", type=int)
+    v.add_argument("instance", type=int)
+    v.add_argument("--budget", type=float, default=30.0)
+    a = ap.parse_args()
+    if a.cmd == "searches":
+        print(searches(a.map, a.robots, a.queries))
+    else:
+        print(solve(a.map, a.k, a.objectives, a.instance, a.budget))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,108 @@
+"""The compiled LA* kernel (``_lastar.c``) and which implementation of LA* runs.
+
+:func:`planner.lastar.plan_single` has two implementations of one search: the pure-Python
+reference (:func:`planner.lastar.plan_single_python`) and a C extension built by the
+project's own install (``pip install -e .``, ``make venv``). They pop the same states in the
+same order, so paths, costs, conflict counts, expansion counts and budget stops are equal
+(``tests/test_kernel.py`` checks it on random grids, costs and constraints).
+
+Which one runs is chosen once, at import, by the environment variable ``MRCUSSP_KERNEL``:
+
+* unset or ``auto``: the C kernel when it was built, Python otherwise;
+* ``python``: always the Python reference;
+* ``c``: the C kernel, and an :class:`ImportError` saying so when it is not built.
+
+The C kernel represents a packed key as a vector of 64-bit words, one per packed field. A
+problem whose step costs do not fit that (more than ``MAX_TIERS`` packed tiers, or a cell
+cost of ``2**MAX_STEP_BITS`` quanta or more) runs the Python search instead; see
+:func:`graph`.
+
+>>> MODE in ("auto", "python", "c")
+True
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from planner.costs import Packing
+from planner.grid import Grid
+
+#: packed tiers the C kernel handles (its key has one more word, for conflicts)
+MAX_TIERS = 7
+#: a cell cost of this many bits or more leaves too little head-room in a 64-bit word
+MAX_STEP_BITS = 40
+
+_ext: ModuleType | None
+try:
+    _ext = importlib.import_module("planner._kernel._lastar")
+except ImportError:  # not built (no compiler at install time): the Python search runs
+    _ext = None
+
+#: the compiled module was built and imports
+AVAILABLE = _ext is not None
+MODE = os.environ.get("MRCUSSP_KERNEL", "auto").strip().lower() or "auto"
+if MODE not in ("auto", "python", "c"):
+    raise ValueError(f"MRCUSSP_KERNEL must be auto, python or c, got {MODE!r}")
+if MODE == "c" and not AVAILABLE:
+    raise ImportError(
+        "MRCUSSP_KERNEL=c but the compiled LA* kernel (planner._kernel._lastar) is not"
+        " built: reinstall with a C compiler (pip install -e .) or unset MRCUSSP_KERNEL"
+    )
+#: the C kernel is used by :func:`planner.lastar.plan_single`
+ENABLED = AVAILABLE and MODE != "python"
+
+
+def extension() -> Any:
+    """The compiled module (raises :class:`ImportError` when it is not built)."""
+    if _ext is None:
+        raise ImportError("the compiled LA* kernel (planner._kernel._lastar) is not built")
+    return _ext
+
+
+def tiers(packing: Packing) -> tuple[np.ndarray, np.ndarray]:
+    """Per-cell step costs as packed tiers, highest first: ``(move, wait)``, int64 arrays
+    of shape ``(cells, width)`` (the hidden action count last, when the packing has it)."""
+    cm = packing.costs
+    ranks = list(packing.order.ranks)
+    move = [np.asarray(cm.move[i], dtype=np.int64) for i in ranks]
+    wait = [np.asarray(cm.wait[i], dtype=np.int64) for i in ranks]
+    if packing.hidden_time:
+        ones = np.ones(cm.grid.size, dtype=np.int64)
+        move.append(ones)
+        wait.append(ones)
+    return (
+        np.ascontiguousarray(np.stack(move, axis=1)),
+        np.ascontiguousarray(np.stack(wait, axis=1)),
+    )
+
+
+def graph(grid: Grid, packing: Packing) -> Any | None:
+    """The kernel's graph for ``grid`` under ``packing``; ``None`` when it does not fit the
+    kernel (too many tiers or too large a cell cost), so the Python search must run."""
+    ext = extension()
+    if packing.width > MAX_TIERS:
+        return None
+    cm = packing.costs
+    vmax = max(max(max(t) for t in cm.move), max(max(t) for t in cm.wait), 1)
+    if int(vmax).bit_length() >= MAX_STEP_BITS:
+        return None
+    degs = np.fromiter((len(nb) for nb in grid.neighbors), dtype=np.int32, count=grid.size)
+    off = np.zeros(grid.size + 1, dtype=np.int32)
+    np.cumsum(degs, out=off[1:])
+    nbr = np.fromiter((u for nb in grid.neighbors for u in nb), dtype=np.int32, count=off[-1])
+    move, wait = tiers(packing)
+    return ext.graph(off, nbr, move, wait, packing.width)
+
+
+def pack(packing: Packing, words: tuple[int, ...]) -> int:
+    """The packed integer of a cost given as tiers, highest first (``Packing``'s layout)."""
+    out = 0
+    for w in words:
+        out = (out << packing.bits) + w
+    return out

@@ -1,0 +1,824 @@
+/* Compiled LA* (planner.lastar.plan_single) and its per-goal tables.
+ *
+ * The same search as the pure-Python planner/lastar.py, step for step: the same successor
+ * order (the grid's neighbours, then the wait), the same heap key (f, h, push sequence)
+ * and the same budget charges, so it pops the same states in the same order and returns
+ * the same path, cost, conflict count and expansion count (tests/test_kernel.py).
+ *
+ * Keys. Python packs a cost vector into one integer (planner.costs.Packing) and puts the
+ * conflict count into its own bit field (planner.lastar.Ranking). Here the same key is a
+ * vector of W = width + 1 int64 words, one per field, highest first: the packed tiers in
+ * rank order, with the conflict word after the last tier (exact ranking) or just before it
+ * (relaxed ranking). Comparing such vectors lexicographically is comparing the Python
+ * integers, as long as no field exceeds its bit width (which the packing guarantees for
+ * costs, and 2^32 conflicts cannot happen). Every addition is overflow-checked.
+ *
+ * Objects are PyCapsules: "graph" (the grid's neighbours and the step-cost tiers of one
+ * packing) and "table" (one goal under one ranking: exact cost-to-go h per cell, from a
+ * backward Dijkstra, and the successor lists LA* iterates).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef int64_t i64;
+#define MAXW 8
+
+/* ---- an open-addressing hash map i64 (>= 0) -> i64 -------------------------------- */
+typedef struct {
+    i64 *keys; /* -1: empty */
+    i64 *vals;
+    size_t mask;
+    size_t n;
+} Map;
+
+static inline size_t mix(i64 k) {
+    uint64_t x = (uint64_t)k;
+    x ^= x >> 33;
+    x *= 0xff51afd7ed558ccdULL;
+    x ^= x >> 33;
+    return (size_t)x;
+}
+
+static int map_init(Map *m, size_t want) {
+    size_t cap = 16;
+    while (cap < 2 * want + 2) cap <<= 1;
+    m->keys = (i64 *)malloc(cap * sizeof(i64));
+    m->vals = (i64 *)malloc(cap * sizeof(i64));
+    if (!m->keys || !m->vals) {
+        free(m->keys);
+        free(m->vals);
+        m->keys = m->vals = NULL;
+        return -1;
+    }
+    memset(m->keys, 0xff, cap * sizeof(i64));
+    m->mask = cap - 1;
+    m->n = 0;
+    return 0;
+}
+
+static void map_free(Map *m) {
+    free(m->keys);
+    free(m->vals);
+    m->keys = m->vals = NULL;
+}
+
+static inline i64 *map_find(const Map *m, i64 key) {
+    size_t i = mix(key) & m->mask;
+    for (;;) {
+        i64 k = m->keys[i];
+        if (k == key) return &m->vals[i];
+        if (k < 0) return NULL;
+        i = (i + 1) & m->mask;
+    }
+}
+
+static int map_grow(Map *m) {
+    Map big;
+    if (map_init(&big, (m->mask + 1)) < 0) return -1;
+    for (size_t i = 0; i <= m->mask; i++) {
+        i64 k = m->keys[i];
+        if (k >= 0) {
+            size_t j = mix(k) & big.mask;
+            while (big.keys[j] >= 0) j = (j + 1) & big.mask;
+            big.keys[j] = k;
+            big.vals[j] = m->vals[i];
+        }
+    }
+    big.n = m->n;
+    map_free(m);
+    *m = big;
+    return 0;
+}
+
+/* insert or overwrite; -1 on memory error */
+static int map_put(Map *m, i64 key, i64 val) {
+    if (2 * (m->n + 1) > m->mask + 1 && map_grow(m) < 0) return -1;
+    size_t i = mix(key) & m->mask;
+    for (;;) {
+        i64 k = m->keys[i];
+        if (k == key) {
+            m->vals[i] = val;
+            return 0;
+        }
+        if (k < 0) {
+            m->keys[i] = key;
+            m->vals[i] = val;
+            m->n++;
+            return 0;
+        }
+        i = (i + 1) & m->mask;
+    }
+}
+
+/* a dict of ints to ints, or any iterable of ints (value 1) */
+static int map_from(Map *m, PyObject *obj) {
+    Py_ssize_t n = PyObject_Length(obj);
+    if (n < 0) return -1;
+    if (map_init(m, (size_t)n) < 0) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    if (n == 0) return 0;
+    if (PyDict_Check(obj)) {
+        Py_ssize_t pos = 0;
+        PyObject *k, *v;
+        while (PyDict_Next(obj, &pos, &k, &v)) {
+            i64 key = PyLong_AsLongLong(k), val = PyLong_AsLongLong(v);
+            if (PyErr_Occurred()) goto fail;
+            if (key >= 0 && map_put(m, key, val) < 0) goto nomem;
+        }
+        return 0;
+    }
+    PyObject *it = PyObject_GetIter(obj);
+    if (!it) goto fail;
+    PyObject *k;
+    while ((k = PyIter_Next(it)) != NULL) {
+        i64 key = PyLong_AsLongLong(k);
+        Py_DECREF(k);
+        if (PyErr_Occurred()) {
+            Py_DECREF(it);
+            goto fail;
+        }
+        if (key >= 0 && map_put(m, key, 1) < 0) {
+            Py_DECREF(it);
+            goto nomem;
+        }
+    }
+    Py_DECREF(it);
+    if (PyErr_Occurred()) goto fail;
+    return 0;
+nomem:
+    PyErr_NoMemory();
+fail:
+    map_free(m);
+    return -1;
+}
+
+/* d.get(key, 0) of a Python dict of ints; -1 with an exception set on error */
+static inline int dict_get0(PyObject *d, i64 key, i64 *out) {
+    PyObject *k = PyLong_FromLongLong(key);
+    if (!k) return -1;
+    PyObject *v = PyDict_GetItemWithError(d, k);
+    Py_DECREF(k);
+    if (!v) {
+        if (PyErr_Occurred()) return -1;
+        *out = 0;
+        return 0;
+    }
+    *out = PyLong_AsLongLong(v);
+    return (*out == -1 && PyErr_Occurred()) ? -1 : 0;
+}
+
+static inline i64 map_get0(const Map *m, i64 key) {
+    i64 *p = map_find(m, key);
+    return p ? *p : 0;
+}
+
+/* ---- vectors of W words --------------------------------------------------------------- */
+static inline int vcmp(const i64 *a, const i64 *b, int n) {
+    for (int i = 0; i < n; i++) {
+        if (a[i] != b[i]) return a[i] < b[i] ? -1 : 1;
+    }
+    return 0;
+}
+
+/* out = a + b; -1 on overflow */
+static inline int vadd(i64 *out, const i64 *a, const i64 *b, int w) {
+    for (int i = 0; i < w; i++) {
+        if (__builtin_add_overflow(a[i], b[i], &out[i])) return -1;
+    }
+    return 0;
+}
+
+/* ---- graph: neighbours and step-cost tiers ------------------------------------------- */
+typedef struct {
+    int size;
+    int width;  /* packed cost tiers */
+    int *off;   /* size + 1 */
+    int *nbr;   /* CSR */
+    i64 *move;  /* size * width: tiers of entering a cell */
+    i64 *wait;  /* size * width: tiers of waiting at a cell */
+} Graph;
+
+static void graph_free(PyObject *cap) {
+    Graph *g = (Graph *)PyCapsule_GetPointer(cap, "mrcussp.graph");
+    if (!g) return;
+    free(g->off);
+    free(g->nbr);
+    free(g->move);
+    free(g->wait);
+    free(g);
+}
+
+static int read_buffer(PyObject *obj, Py_buffer *view, Py_ssize_t itemsize, const char *what) {
+    if (PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return -1;
+    if (view->itemsize != itemsize) {
+        PyBuffer_Release(view);
+        PyErr_Format(PyExc_TypeError, "%s: expected items of %zd bytes", what, itemsize);
+        return -1;
+    }
+    return 0;
+}
+
+/* graph(off: int32[size+1], nbr: int32[], move: int64[size*width], wait: ..., width) */
+static PyObject *k_graph(PyObject *self, PyObject *args) {
+    PyObject *o_off, *o_nbr, *o_move, *o_wait;
+    int width;
+    if (!PyArg_ParseTuple(args, "OOOOi", &o_off, &o_nbr, &o_move, &o_wait, &width)) return NULL;
+    if (width < 1 || width + 1 > MAXW) {
+        PyErr_Format(PyExc_ValueError, "graph: width %d outside 1..%d", width, MAXW - 1);
+        return NULL;
+    }
+    Py_buffer b_off, b_nbr, b_move, b_wait;
+    if (read_buffer(o_off, &b_off, 4, "off") < 0) return NULL;
+    if (read_buffer(o_nbr, &b_nbr, 4, "nbr") < 0) goto e1;
+    if (read_buffer(o_move, &b_move, 8, "move") < 0) goto e2;
+    if (read_buffer(o_wait, &b_wait, 8, "wait") < 0) goto e3;
+    Py_ssize_t size = b_off.len / 4 - 1;
+    Py_ssize_t nn = b_nbr.len / 4;
+    const int *off = (const int *)b_off.buf;
+    if (size < 1 || b_move.len / 8 != size * width || b_wait.len / 8 != size * width ||
+        off[0] != 0 || off[size] != nn) {
+        PyErr_SetString(PyExc_ValueError, "graph: inconsistent array sizes");
+        goto e4;
+    }
+    for (Py_ssize_t i = 0; i < nn; i++) {
+        int u = ((const int *)b_nbr.buf)[i];
+        if (u < 0 || u >= size) {
+            PyErr_SetString(PyExc_ValueError, "graph: neighbour out of range");
+            goto e4;
+        }
+    }
+    for (Py_ssize_t i = 0; i < size * width; i++) {
+        if (((const i64 *)b_move.buf)[i] < 0 || ((const i64 *)b_wait.buf)[i] < 0) {
+            PyErr_SetString(PyExc_ValueError, "graph: negative step cost");
+            goto e4;
+        }
+    }
+    Graph *g = (Graph *)calloc(1, sizeof(Graph));
+    if (!g) goto nomem;
+    g->size = (int)size;
+    g->width = width;
+    g->off = (int *)malloc(b_off.len);
+    g->nbr = (int *)malloc(b_nbr.len ? b_nbr.len : 1);
+    g->move = (i64 *)malloc(b_move.len);
+    g->wait = (i64 *)malloc(b_wait.len);
+    if (!g->off || !g->nbr || !g->move || !g->wait) {
+        free(g->off);
+        free(g->nbr);
+        free(g->move);
+        free(g->wait);
+        free(g);
+        goto nomem;
+    }
+    memcpy(g->off, b_off.buf, b_off.len);
+    memcpy(g->nbr, b_nbr.buf, b_nbr.len);
+    memcpy(g->move, b_move.buf, b_move.len);
+    memcpy(g->wait, b_wait.buf, b_wait.len);
+    PyBuffer_Release(&b_off);
+    PyBuffer_Release(&b_nbr);
+    PyBuffer_Release(&b_move);
+    PyBuffer_Release(&b_wait);
+    PyObject *cap = PyCapsule_New(g, "mrcussp.graph", graph_free);
+    if (!cap) {
+        free(g->off);
+        free(g->nbr);
+        free(g->move);
+        free(g->wait);
+        free(g);
+    }
+    return cap;
+nomem:
+    PyErr_NoMemory();
+e4:
+    PyBuffer_Release(&b_wait);
+e3:
+    PyBuffer_Release(&b_move);
+e2:
+    PyBuffer_Release(&b_nbr);
+e1:
+    PyBuffer_Release(&b_off);
+    return NULL;
+}
+
+/* ---- a binary min-heap of fixed-width i64 records, keyed on their first `cmpw` words -- */
+typedef struct {
+    i64 *a;
+    size_t n, cap;
+    int rec;  /* words per record */
+    int cmpw; /* words compared */
+} Heap;
+
+static int heap_init(Heap *h, int rec, int cmpw) {
+    h->rec = rec;
+    h->cmpw = cmpw;
+    h->n = 0;
+    h->cap = 256;
+    h->a = (i64 *)malloc(h->cap * rec * sizeof(i64));
+    return h->a ? 0 : -1;
+}
+
+static int heap_push(Heap *h, const i64 *r) {
+    int R = h->rec;
+    if (h->n == h->cap) {
+        i64 *na = (i64 *)realloc(h->a, 2 * h->cap * R * sizeof(i64));
+        if (!na) return -1;
+        h->a = na;
+        h->cap *= 2;
+    }
+    size_t i = h->n++;
+    while (i > 0) {
+        size_t p = (i - 1) / 2;
+        if (vcmp(r, h->a + p * R, h->cmpw) >= 0) break;
+        memcpy(h->a + i * R, h->a + p * R, R * sizeof(i64));
+        i = p;
+    }
+    memcpy(h->a + i * R, r, R * sizeof(i64));
+    return 0;
+}
+
+/* pop the minimum into out (h->n > 0) */
+static void heap_pop(Heap *h, i64 *out) {
+    int R = h->rec, C = h->cmpw;
+    memcpy(out, h->a, R * sizeof(i64));
+    size_t n = --h->n;
+    if (n == 0) return;
+    i64 *last = h->a + n * R;
+    size_t i = 0;
+    for (;;) {
+        size_t l = 2 * i + 1;
+        if (l >= n) break;
+        size_t c = l;
+        if (l + 1 < n && vcmp(h->a + (l + 1) * R, h->a + l * R, C) < 0) c = l + 1;
+        if (vcmp(h->a + c * R, last, C) >= 0) break;
+        memcpy(h->a + i * R, h->a + c * R, R * sizeof(i64));
+        i = c;
+    }
+    memcpy(h->a + i * R, last, R * sizeof(i64));
+}
+
+/* ---- table: one goal under one ranking ------------------------------------------------ */
+typedef struct {
+    PyObject *graph; /* owned reference: keeps the Graph alive */
+    int size, W, ccpos, goal;
+    i64 *h;     /* size * W, encoded; h[v*W] < 0: v cannot reach the goal */
+    int *soff;  /* size + 1 */
+    int *scell; /* successor cells */
+    i64 *sstep; /* per successor: encoded step cost (W words) */
+    i64 *sh;    /* per successor: encoded h (W words) */
+} Table;
+
+static void table_free(PyObject *cap) {
+    Table *t = (Table *)PyCapsule_GetPointer(cap, "mrcussp.table");
+    if (!t) return;
+    Py_XDECREF(t->graph);
+    free(t->h);
+    free(t->soff);
+    free(t->scell);
+    free(t->sstep);
+    free(t->sh);
+    free(t);
+}
+
+/* tiers (width words) -> encoded key (W words, conflict word at ccpos = 0) */
+static inline void encode(i64 *out, const i64 *tiers, int width, int ccpos) {
+    int j = 0;
+    for (int i = 0; i <= width; i++) out[i] = (i == ccpos) ? 0 : tiers[j++];
+}
+
+/* backward Dijkstra from goal: dist (size*width tiers), dist[v*width] = -1 unreachable */
+static int dijkstra(const Graph *g, int goal, i64 *dist) {
+    int w = g->width;
+    for (int i = 0; i < g->size * w; i++) dist[i] = -1;
+    Heap hp;
+    /* record: d (w words), u */
+    if (heap_init(&hp, w + 1, w + 1) < 0) return -1;
+    i64 rec[MAXW + 1], nd[MAXW];
+    memset(dist + (size_t)goal * w, 0, w * sizeof(i64));
+    memset(rec, 0, sizeof(rec));
+    rec[w] = goal;
+    if (heap_push(&hp, rec) < 0) goto nomem;
+    while (hp.n) {
+        heap_pop(&hp, rec);
+        int u = (int)rec[w];
+        if (vcmp(rec, dist + (size_t)u * w, w) != 0) continue;
+        if (vadd(nd, rec, g->move + (size_t)u * w, w) < 0) goto overflow;
+        for (int k = g->off[u]; k < g->off[u + 1]; k++) {
+            int p = g->nbr[k];
+            i64 *dp = dist + (size_t)p * w;
+            if (dp[0] < 0 || vcmp(nd, dp, w) < 0) {
+                memcpy(dp, nd, w * sizeof(i64));
+                memcpy(rec, nd, w * sizeof(i64));
+                rec[w] = p;
+                if (heap_push(&hp, rec) < 0) goto nomem;
+            }
+        }
+    }
+    free(hp.a);
+    return 0;
+nomem:
+    free(hp.a);
+    PyErr_NoMemory();
+    return -1;
+overflow:
+    free(hp.a);
+    PyErr_SetString(PyExc_OverflowError, "cost-to-go exceeds 64 bits in a tier");
+    return -1;
+}
+
+/* table(graph, goal, relaxed) */
+static PyObject *k_table(PyObject *self, PyObject *args) {
+    PyObject *gcap;
+    int goal, relaxed;
+    if (!PyArg_ParseTuple(args, "Oip", &gcap, &goal, &relaxed)) return NULL;
+    Graph *g = (Graph *)PyCapsule_GetPointer(gcap, "mrcussp.graph");
+    if (!g) return NULL;
+    if (goal < 0 || goal >= g->size) {
+        PyErr_SetString(PyExc_ValueError, "table: goal out of range");
+        return NULL;
+    }
+    int w = g->width, W = w + 1, size = g->size;
+    if (relaxed && w < 2) {
+        PyErr_SetString(PyExc_ValueError, "table: a relaxed ranking needs two tiers");
+        return NULL;
+    }
+    int ccpos = relaxed ? w - 1 : w;
+    Table *t = (Table *)calloc(1, sizeof(Table));
+    i64 *dist = (i64 *)malloc((size_t)size * w * sizeof(i64));
+    if (!t || !dist) {
+        free(t);
+        free(dist);
+        return PyErr_NoMemory();
+    }
+    if (dijkstra(g, goal, dist) < 0) {
+        free(t);
+        free(dist);
+        return NULL;
+    }
+    int nsucc = g->off[size] + size;
+    t->size = size;
+    t->W = W;
+    t->ccpos = ccpos;
+    t->goal = goal;
+    t->h = (i64 *)malloc((size_t)size * W * sizeof(i64));
+    t->soff = (int *)malloc((size + 1) * sizeof(int));
+    t->scell = (int *)malloc(nsucc * sizeof(int));
+    t->sstep = (i64 *)malloc((size_t)nsucc * W * sizeof(i64));
+    t->sh = (i64 *)malloc((size_t)nsucc * W * sizeof(i64));
+    if (!t->h || !t->soff || !t->scell || !t->sstep || !t->sh) {
+        free(dist);
+        free(t->h);
+        free(t->soff);
+        free(t->scell);
+        free(t->sstep);
+        free(t->sh);
+        free(t);
+        return PyErr_NoMemory();
+    }
+    for (int v = 0; v < size; v++) {
+        if (dist[(size_t)v * w] < 0) {
+            for (int i = 0; i < W; i++) t->h[(size_t)v * W + i] = -1;
+        } else {
+            encode(t->h + (size_t)v * W, dist + (size_t)v * w, w, ccpos);
+        }
+    }
+    /* per cell: neighbours in the grid's order, then the wait; unreachable cells left out */
+    int n = 0;
+    for (int v = 0; v < size; v++) {
+        t->soff[v] = n;
+        int deg = g->off[v + 1] - g->off[v];
+        for (int k = 0; k <= deg; k++) {
+            int u = k < deg ? g->nbr[g->off[v] + k] : v;
+            if (dist[(size_t)u * w] < 0) continue;
+            t->scell[n] = u;
+            const i64 *step = (u == v) ? g->wait + (size_t)v * w : g->move + (size_t)u * w;
+            encode(t->sstep + (size_t)n * W, step, w, ccpos);
+            memcpy(t->sh + (size_t)n * W, t->h + (size_t)u * W, W * sizeof(i64));
+            n++;
+        }
+    }
+    t->soff[size] = n;
+    free(dist);
+    Py_INCREF(gcap);
+    t->graph = gcap;
+    PyObject *cap = PyCapsule_New(t, "mrcussp.table", table_free);
+    if (!cap) {
+        Py_DECREF(gcap);
+        t->graph = NULL;
+        free(t->h);
+        free(t->soff);
+        free(t->scell);
+        free(t->sstep);
+        free(t->sh);
+        free(t);
+    }
+    return cap;
+}
+
+/* heuristic(table) -> tuple of per-cell tier tuples (None: unreachable); for tests */
+static PyObject *k_heuristic(PyObject *self, PyObject *cap) {
+    Table *t = (Table *)PyCapsule_GetPointer(cap, "mrcussp.table");
+    if (!t) return NULL;
+    PyObject *out = PyTuple_New(t->size);
+    if (!out) return NULL;
+    for (int v = 0; v < t->size; v++) {
+        const i64 *hv = t->h + (size_t)v * t->W;
+        PyObject *item;
+        if (hv[0] < 0) {
+            item = Py_NewRef(Py_None);
+        } else {
+            item = PyTuple_New(t->W - 1);
+            if (!item) goto fail;
+            int j = 0;
+            for (int i = 0; i < t->W; i++) {
+                if (i == t->ccpos) continue;
+                PyObject *x = PyLong_FromLongLong(hv[i]);
+                if (!x) {
+                    Py_DECREF(item);
+                    goto fail;
+                }
+                PyTuple_SET_ITEM(item, j++, x);
+            }
+        }
+        PyTuple_SET_ITEM(out, v, item);
+    }
+    return out;
+fail:
+    Py_DECREF(out);
+    return NULL;
+}
+
+/* ---- LA* ------------------------------------------------------------------------------ */
+/* heap record: f (W), h (W), seq | cell, t, key */
+#define R_SEQ(W) (2 * (W))
+#define R_CELL(W) (2 * (W) + 1)
+#define R_T(W) (2 * (W) + 2)
+#define R_KEY(W) (2 * (W) + 3)
+
+typedef struct {
+    Map vertex, edge, ranges, tparked, best;
+    i64 *g;      /* per state index: g (W words) */
+    i64 *parent; /* per state index: parent key (-1: start) */
+    size_t nstates, capstates;
+    Heap heap;
+} Work;
+
+static void work_free(Work *k) {
+    map_free(&k->vertex);
+    map_free(&k->edge);
+    map_free(&k->ranges);
+    map_free(&k->tparked);
+    map_free(&k->best);
+    free(k->g);
+    free(k->parent);
+    free(k->heap.a);
+}
+
+/* a new state: its index, or -1 on memory error */
+static i64 new_state(Work *k, int W, const i64 *g, i64 parent) {
+    if (k->nstates == k->capstates) {
+        size_t nc = k->capstates ? 2 * k->capstates : 128;
+        i64 *ng = (i64 *)realloc(k->g, nc * W * sizeof(i64));
+        if (!ng) return -1;
+        k->g = ng;
+        i64 *np = (i64 *)realloc(k->parent, nc * sizeof(i64));
+        if (!np) return -1;
+        k->parent = np;
+        k->capstates = nc;
+    }
+    size_t i = k->nstates++;
+    memcpy(k->g + i * W, g, W * sizeof(i64));
+    k->parent[i] = parent;
+    return (i64)i;
+}
+
+static PyObject *reconstruct(Work *k, i64 key, int size, i64 t_end) {
+    /* count first, then fill from the end */
+    Py_ssize_t n = 0;
+    for (i64 q = key; q >= 0; n++) {
+        i64 *ix = map_find(&k->best, q);
+        q = k->parent[*ix];
+    }
+    if (n != t_end + 1) {
+        PyErr_Format(PyExc_AssertionError, "path of %zd cells ends at time %lld", n,
+                     (long long)t_end);
+        return NULL;
+    }
+    PyObject *cells = PyTuple_New(n);
+    if (!cells) return NULL;
+    Py_ssize_t i = n;
+    for (i64 q = key; q >= 0;) {
+        PyObject *c = PyLong_FromLongLong(q % size);
+        if (!c) {
+            Py_DECREF(cells);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(cells, --i, c);
+        q = k->parent[*map_find(&k->best, q)];
+    }
+    return cells;
+}
+
+/*
+ * plan(table, start, vertex, edge, ranges, min_finish, goal_vertex_last, last_c,
+ *      tvertex, tedge, tparked, tlast, t_stat, horizon, charge, check_every)
+ * -> None when the search does not start (start cannot reach the goal, or is forbidden at
+ *    time 0), else (cells | None, cost tiers | None, conflicts, uncharged expansions, pruned)
+ */
+static PyObject *k_plan(PyObject *self, PyObject *args) {
+    PyObject *tcap, *o_vertex, *o_edge, *o_ranges, *o_tv, *o_te, *o_tp, *charge;
+    int start;
+    long long min_finish, goal_vlast, last_c, tlast, t_stat, horizon, check_every;
+    if (!PyArg_ParseTuple(args, "OiOOOLLLOOOLLLOL", &tcap, &start, &o_vertex, &o_edge,
+                          &o_ranges, &min_finish, &goal_vlast, &last_c, &o_tv, &o_te, &o_tp,
+                          &tlast, &t_stat, &horizon, &charge, &check_every))
+        return NULL;
+    Table *T = (Table *)PyCapsule_GetPointer(tcap, "mrcussp.table");
+    if (!T) return NULL;
+    const int W = T->W, size = T->size, goal = T->goal, ccpos = T->ccpos;
+    if (start < 0 || start >= size) {
+        PyErr_SetString(PyExc_ValueError, "plan: start out of range");
+        return NULL;
+    }
+    if (check_every < 1) {
+        PyErr_SetString(PyExc_ValueError, "plan: check_every must be positive");
+        return NULL;
+    }
+    if (T->h[(size_t)start * W] < 0) Py_RETURN_NONE;
+    Work k;
+    memset(&k, 0, sizeof(k));
+    PyObject *result = NULL;
+    if (map_from(&k.ranges, o_ranges) < 0) goto done;
+    i64 *rs = map_find(&k.ranges, start);
+    if (rs && *rs <= 0) {
+        result = Py_NewRef(Py_None);
+        goto done;
+    }
+    const int use_table = tlast >= 0;
+    if (map_from(&k.vertex, o_vertex) < 0 || map_from(&k.edge, o_edge) < 0) goto done;
+    /* the table's vertex and edge counts are looked up in place (they are large and a
+       search reads few of them); its parked cells, one per other robot, are copied */
+    if (use_table) {
+        if (!PyDict_Check(o_tv) || !PyDict_Check(o_te)) {
+            PyErr_SetString(PyExc_TypeError, "plan: the table's counts must be dicts");
+            goto done;
+        }
+        if (map_from(&k.tparked, o_tp) < 0) goto done;
+    }
+    if (map_init(&k.best, 64) < 0 || heap_init(&k.heap, 2 * W + 4, 2 * W + 1) < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const int has_ranges = k.ranges.n > 0;
+    const int goal_blocked = map_find(&k.ranges, goal) != NULL;
+    i64 zero[MAXW], one[MAXW];
+    memset(zero, 0, sizeof(zero));
+    memset(one, 0, sizeof(one));
+    one[ccpos] = 1;
+    i64 rec[2 * MAXW + 4], nrec[2 * MAXW + 4], gcc[MAXW], ngcc[MAXW], tmp[MAXW];
+    if (new_state(&k, W, zero, -1) < 0 || map_put(&k.best, start, 0) < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    memcpy(rec, T->h + (size_t)start * W, W * sizeof(i64));
+    memcpy(rec + W, T->h + (size_t)start * W, W * sizeof(i64));
+    rec[R_SEQ(W)] = 0;
+    rec[R_CELL(W)] = start;
+    rec[R_T(W)] = 0;
+    rec[R_KEY(W)] = start;
+    if (heap_push(&k.heap, rec) < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    i64 seq = 1, expanded = 0;
+    int pruned = 0;
+    while (k.heap.n) {
+        heap_pop(&k.heap, rec);
+        const i64 v = rec[R_CELL(W)], t = rec[R_T(W)], key = rec[R_KEY(W)];
+        if (v < 0) { /* the parked terminal: done */
+            PyObject *cells = reconstruct(&k, key, size, t);
+            if (!cells) goto done;
+            PyObject *tiers = PyTuple_New(W - 1);
+            if (!tiers) {
+                Py_DECREF(cells);
+                goto done;
+            }
+            int j = 0;
+            for (int i = 0; i < W; i++) {
+                if (i == ccpos) continue;
+                PyTuple_SET_ITEM(tiers, j++, PyLong_FromLongLong(rec[i]));
+            }
+            result = Py_BuildValue("(NNLLO)", cells, tiers, (long long)rec[ccpos],
+                                   (long long)expanded, pruned ? Py_True : Py_False);
+            goto done;
+        }
+        for (int i = 0; i < W; i++) gcc[i] = rec[i] - rec[W + i];
+        i64 idx = *map_find(&k.best, key);
+        if (vcmp(k.g + (size_t)idx * W, gcc, W) != 0) continue;
+        expanded++;
+        if (charge != Py_None && expanded % check_every == 0) {
+            PyObject *r = PyObject_CallFunction(charge, "L", check_every);
+            if (!r) goto done;
+            Py_DECREF(r);
+            expanded = 0;
+        }
+        if (v == goal && !goal_blocked && t > min_finish && t > goal_vlast) {
+            /* may park for good at the goal: later visits of others are conflicts */
+            memcpy(nrec, gcc, W * sizeof(i64));
+            if (use_table) {
+                i64 extra = 0, c;
+                for (i64 tt = t + 1; tt <= tlast; tt++) {
+                    if (dict_get0(o_tv, tt * size + goal, &c) < 0) goto done;
+                    extra += c;
+                }
+                if (__builtin_add_overflow(nrec[ccpos], extra, &nrec[ccpos])) goto overflow;
+            }
+            memset(nrec + W, 0, W * sizeof(i64));
+            nrec[R_SEQ(W)] = seq++;
+            nrec[R_CELL(W)] = -1;
+            nrec[R_T(W)] = t;
+            nrec[R_KEY(W)] = key;
+            if (heap_push(&k.heap, nrec) < 0) goto nomem;
+        }
+        const i64 nt = t + 1;
+        if (nt == horizon + 1) {
+            pruned = 1;
+            continue;
+        }
+        const i64 kt = (nt < t_stat ? nt : t_stat) * size;
+        const i64 base_e = t * size;
+        const int constrained = nt <= last_c;
+        for (int s = T->soff[v]; s < T->soff[v + 1]; s++) {
+            const int u = T->scell[s];
+            if (constrained && (map_find(&k.vertex, nt * size + u) ||
+                                map_find(&k.edge, (base_e + v) * size + u)))
+                continue;
+            if (has_ranges) {
+                i64 *r = map_find(&k.ranges, u);
+                if (r && nt >= *r) continue;
+            }
+            if (vadd(ngcc, gcc, T->sstep + (size_t)s * W, W) < 0) goto overflow;
+            if (use_table) {
+                /* keys past the table's last time are absent: skip the lookups */
+                i64 c = 0, e = 0;
+                if (nt <= tlast && dict_get0(o_tv, nt * size + u, &c) < 0) goto done;
+                i64 *p = map_find(&k.tparked, u);
+                if (p && nt > *p) c += 1;
+                if (u != v && t <= tlast) {
+                    if (dict_get0(o_te, (base_e + u) * size + v, &e) < 0) goto done;
+                    c += e;
+                }
+                if (__builtin_add_overflow(ngcc[ccpos], c, &ngcc[ccpos])) goto overflow;
+            }
+            const i64 nkey = kt + u;
+            i64 *old = map_find(&k.best, nkey);
+            if (old) {
+                if (vcmp(k.g + (size_t)*old * W, ngcc, W) <= 0) continue;
+                memcpy(k.g + (size_t)*old * W, ngcc, W * sizeof(i64));
+                k.parent[*old] = key;
+            } else {
+                i64 ix = new_state(&k, W, ngcc, key);
+                if (ix < 0 || map_put(&k.best, nkey, ix) < 0) goto nomem;
+            }
+            const i64 *hu = T->sh + (size_t)s * W;
+            if (vadd(tmp, ngcc, hu, W) < 0) goto overflow;
+            memcpy(nrec, tmp, W * sizeof(i64));
+            memcpy(nrec + W, hu, W * sizeof(i64));
+            nrec[R_SEQ(W)] = seq++;
+            nrec[R_CELL(W)] = u;
+            nrec[R_T(W)] = nt;
+            nrec[R_KEY(W)] = nkey;
+            if (heap_push(&k.heap, nrec) < 0) goto nomem;
+        }
+    }
+    result = Py_BuildValue("(OOLLO)", Py_None, Py_None, 0LL, (long long)expanded,
+                           pruned ? Py_True : Py_False);
+    goto done;
+nomem:
+    PyErr_NoMemory();
+    goto done;
+overflow:
+    PyErr_SetString(PyExc_OverflowError, "LA* key exceeds 64 bits in a field");
+done:
+    work_free(&k);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"graph", k_graph, METH_VARARGS, "graph(off, nbr, move, wait, width) -> capsule"},
+    {"table", k_table, METH_VARARGS, "table(graph, goal, relaxed) -> capsule"},
+    {"heuristic", k_heuristic, METH_O, "heuristic(table) -> per-cell cost-to-go tiers"},
+    {"plan", k_plan, METH_VARARGS, "LA* on one table (see planner/_kernel/__init__.py)"},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "planner._kernel._lastar",
+    "Compiled LA* (planner.lastar); see planner/_kernel/__init__.py.", -1, methods,
+    NULL, NULL, NULL, NULL,
+};
+
+PyMODINIT_FUNC PyInit__lastar(void) { return PyModule_Create(&module); }
