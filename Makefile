@@ -7,8 +7,8 @@ DEMO_STAMP := $(VENV)/.installed-demo
 
 .PHONY: venv test lint typecheck pytest demo bench clean dashboard-figure
 
-# setup.py and the C source: the compiled LA* kernel (planner/_kernel/) is rebuilt with them
-$(STAMP): pyproject.toml setup.py planner/_kernel/_lastar.c
+# setup.py and the C sources: the compiled kernels (planner/_kernel/) are rebuilt with them
+$(STAMP): pyproject.toml setup.py $(wildcard planner/_kernel/*.c)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'

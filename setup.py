@@ -1,7 +1,8 @@
-"""The compiled LA* kernel; everything else about the package is in pyproject.toml.
+"""The compiled kernels (planner/_kernel/: LA*, occupancy counts).
 
-The extension is optional: an install without a C compiler still succeeds and runs the
-pure-Python search (``planner/_kernel/__init__.py`` says which one runs).
+Everything else about the package is in pyproject.toml. The extensions are optional: an
+install without a C compiler still succeeds and runs the pure-Python code
+(``planner/_kernel/__init__.py`` says which one runs).
 """
 
 from setuptools import Extension, setup
@@ -13,6 +14,12 @@ setup(
             sources=["planner/_kernel/_lastar.c"],
             extra_compile_args=["-O2"],
             optional=True,
-        )
+        ),
+        Extension(
+            "planner._kernel._counts",
+            sources=["planner/_kernel/_counts.c"],
+            extra_compile_args=["-O2"],
+            optional=True,
+        ),
     ]
 )

@@ -16,6 +16,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
+from planner import _kernel
+
 
 class Kind(str, Enum):
     VERTEX = "vertex"
@@ -113,6 +115,14 @@ class Occupancy:
         return Occupancy(self.size, self.vertex.copy(), self.edge.copy())
 
     def add(self, path: Sequence[int], sign: int = 1) -> None:
+        """Count ``path`` (``sign`` -1: uncount it); in C when :mod:`planner._kernel` is on."""
+        if _COUNTS is not None:
+            _COUNTS.add(self.vertex, self.edge, path, self.size, sign)
+        else:
+            self.add_python(path, sign)
+
+    def add_python(self, path: Sequence[int], sign: int = 1) -> None:
+        """The pure-Python :meth:`add` (the reference the C kernel is tested equal to)."""
         size, vertex, edge = self.size, self.vertex, self.edge
         prev = -1
         for t, v in enumerate(path):
@@ -172,3 +182,4 @@ class ConflictTable:
 
 
 EMPTY_TABLE = ConflictTable(0, {}, {}, {}, -1)
+_COUNTS = _kernel.COUNTS

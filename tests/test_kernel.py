@@ -1,4 +1,4 @@
-"""The compiled LA* kernel (planner/_kernel/) is the pure-Python LA*, step for step.
+"""The compiled kernels (planner/_kernel/) are the pure-Python code, step for step.
 
 Every draw plans one robot on a random grid with 1-3 random cost layers (zero costs, wait
 overrides and fractional layers included), a random lexicographic order, random CBS
@@ -6,7 +6,9 @@ constraints of every kind, a random conflict table of other robots' paths, both 
 and an optional horizon. The kernel must return the same path, packed cost and conflict
 count as :func:`planner.lastar.plan_single_python`, charge the budget with the same number
 of expansions, count the same horizon hits, and stop at the same expansion when the budget
-runs out: so it pops the same states in the same order, ties included.
+runs out: so it pops the same states in the same order, ties included. The compiled
+``Occupancy.add`` must leave the same counts as the Python loop after any sequence of
+additions and removals.
 """
 
 from __future__ import annotations
@@ -24,7 +26,14 @@ from hypothesis import given, settings
 
 from planner import _kernel
 from planner.budget import Budget, BudgetExceeded
-from planner.constraints import EMPTY_TABLE, AgentConstraints, ConflictTable, Constraint, Kind
+from planner.constraints import (
+    EMPTY_TABLE,
+    AgentConstraints,
+    ConflictTable,
+    Constraint,
+    Kind,
+    Occupancy,
+)
 from planner.costs import CostModel, Objective
 from planner.grid import Grid
 from planner.lastar import LowLevelEnv, plan_single, plan_single_kernel, plan_single_python
@@ -144,6 +153,23 @@ def test_kernel_heuristic_is_the_backward_dijkstra(world, data):
         assert list(_kernel.extension().heuristic(tab)) == want
 
 
+@needs_kernel
+@settings(max_examples=150, deadline=None)
+@given(worlds(), st.data())
+def test_compiled_occupancy_counts_equal_the_python_ones(world, data):
+    grid = world[0]
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    n = data.draw(st.integers(1, 5))
+    paths = [_walk(grid, rng, data.draw(st.integers(0, 12))) for _ in range(n)]
+    ops = data.draw(st.lists(st.tuples(st.integers(0, n - 1), st.sampled_from([1, -1, 2]))))
+    py, c = Occupancy(grid.size, {}, {}), Occupancy(grid.size, {}, {})
+    for i, sign in [(i, 1) for i in range(n)] + ops:
+        py.add_python(paths[i], sign)
+        _kernel.counts().add(c.vertex, c.edge, paths[i], c.size, sign)
+        assert list(c.vertex.items()) == list(py.vertex.items())  # key order too
+        assert list(c.edge.items()) == list(py.edge.items())
+
+
 def _tiers(env: LowLevelEnv, packed: int) -> tuple[int, ...]:
     bits, mask = env.packing.bits, (1 << env.packing.bits) - 1
     return tuple((packed >> (bits * i)) & mask for i in reversed(range(env.packing.width)))
@@ -177,7 +203,7 @@ def _compiler() -> str | None:
 
 @pytest.mark.skipif(_compiler() is None, reason="no C compiler: the Python fallback is expected")
 def test_the_install_built_the_kernel():
-    """With a compiler on the machine, ``pip install -e .`` must have built the kernel
+    """With a compiler on the machine, ``pip install -e .`` must have built the kernels
     (a silently failed optional build would leave every run on the slow path)."""
     assert _kernel.AVAILABLE, "rebuild it: make venv (or pip install -e .) with gcc present"
 

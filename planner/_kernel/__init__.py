@@ -1,10 +1,15 @@
-"""The compiled LA* kernel (``_lastar.c``) and which implementation of LA* runs.
+"""The compiled kernels and which implementation runs.
 
-:func:`planner.lastar.plan_single` has two implementations of one search: the pure-Python
-reference (:func:`planner.lastar.plan_single_python`) and a C extension built by the
-project's own install (``pip install -e .``, ``make venv``). They pop the same states in the
-same order, so paths, costs, conflict counts, expansion counts and budget stops are equal
-(``tests/test_kernel.py`` checks it on random grids, costs and constraints).
+Two hot loops have a C implementation beside the pure-Python reference, built by the
+project's own install (``pip install -e .``, ``make venv``; ``setup.py``):
+
+* ``_lastar.c``: LA*, :func:`planner.lastar.plan_single` (the reference is
+  :func:`planner.lastar.plan_single_python`). Both pop the same states in the same order,
+  so paths, costs, conflict counts, expansion counts and budget stops are equal;
+* ``_counts.c``: :meth:`planner.constraints.Occupancy.add`, the vertex and edge counts of a
+  path (the reference is ``Occupancy.add_python``); both leave equal dicts.
+
+``tests/test_kernel.py`` checks both equalities on random grids, costs and constraints.
 
 Which one runs is chosen once, at import, by the environment variable ``MRCUSSP_KERNEL``:
 
@@ -38,31 +43,45 @@ MAX_TIERS = 7
 #: a cell cost of this many bits or more leaves too little head-room in a 64-bit word
 MAX_STEP_BITS = 40
 
-_ext: ModuleType | None
-try:
-    _ext = importlib.import_module("planner._kernel._lastar")
-except ImportError:  # not built (no compiler at install time): the Python search runs
-    _ext = None
 
-#: the compiled module was built and imports
-AVAILABLE = _ext is not None
+def _load(name: str) -> ModuleType | None:
+    try:
+        return importlib.import_module(f"planner._kernel.{name}")
+    except ImportError:  # not built (no compiler at install time): the Python code runs
+        return None
+
+
+_ext = _load("_lastar")
+_counts = _load("_counts")
+
+#: the compiled modules were built and import
+AVAILABLE = _ext is not None and _counts is not None
 MODE = os.environ.get("MRCUSSP_KERNEL", "auto").strip().lower() or "auto"
 if MODE not in ("auto", "python", "c"):
     raise ValueError(f"MRCUSSP_KERNEL must be auto, python or c, got {MODE!r}")
 if MODE == "c" and not AVAILABLE:
     raise ImportError(
-        "MRCUSSP_KERNEL=c but the compiled LA* kernel (planner._kernel._lastar) is not"
-        " built: reinstall with a C compiler (pip install -e .) or unset MRCUSSP_KERNEL"
+        "MRCUSSP_KERNEL=c but the compiled kernels (planner._kernel._lastar, _counts) are"
+        " not built: reinstall with a C compiler (pip install -e .) or unset MRCUSSP_KERNEL"
     )
-#: the C kernel is used by :func:`planner.lastar.plan_single`
+#: the C kernels are used (by :func:`planner.lastar.plan_single` and ``Occupancy.add``)
 ENABLED = AVAILABLE and MODE != "python"
+#: the compiled ``Occupancy.add`` when enabled, else ``None``
+COUNTS: ModuleType | None = _counts if ENABLED else None
 
 
 def extension() -> Any:
-    """The compiled module (raises :class:`ImportError` when it is not built)."""
+    """The compiled LA* module (raises :class:`ImportError` when it is not built)."""
     if _ext is None:
         raise ImportError("the compiled LA* kernel (planner._kernel._lastar) is not built")
     return _ext
+
+
+def counts() -> Any:
+    """The compiled ``Occupancy.add`` module (raises :class:`ImportError` when not built)."""
+    if _counts is None:
+        raise ImportError("the compiled counts kernel (planner._kernel._counts) is not built")
+    return _counts
 
 
 def tiers(packing: Packing) -> tuple[np.ndarray, np.ndarray]:
