@@ -1,7 +1,7 @@
 """What the compiled LA* kernel buys: the same work under either implementation.
 
     python -m bench.lastar_kernel searches [--map room-32-32-4] [--robots 20] [--queries 200]
-    python -m bench.lastar_kernel solve MAP K OBJECTIVES INSTANCE [--budget 30]
+    python -m bench.lastar_kernel solve MAP K OBJECTIVES INSTANCE [--budget 30] [--no-counts]
 
 Run each command twice, once with ``MRCUSSP_KERNEL=python`` and once without, and compare
 whole-process times (the kernel and the Python search do the same expansions, so the
@@ -14,7 +14,8 @@ printed counts must agree; a difference is a bug).
   three-objective layers as in :mod:`bench.lcbs_movingai`). Prints the number of searches,
   expansions and a checksum of the costs.
 * ``solve``: one LCBS solve of :func:`bench.lcbs_movingai.build_problem`'s instance; prints
-  status, total, CT nodes and low-level searches.
+  status, total, CT nodes and low-level searches. ``--no-counts`` keeps the compiled LA*
+  but counts occupancy in Python (``Occupancy.add_python``), to tell the two kernels apart.
 """
 
 from __future__ import annotations
@@ -61,15 +62,21 @@ def searches(map_name: str, robots: int, queries: int) -> str:
     return "\n".join(out)
 
 
-def solve(map_name: str, k: int, objectives: int, instance: int, budget: float) -> str:
-    from planner import _kernel, lcbs
+def solve(
+    map_name: str, k: int, objectives: int, instance: int, budget: float, counts: bool
+) -> str:
+    from planner import _kernel, constraints, lcbs
+
+    if not counts:
+        constraints._COUNTS = None  # Occupancy.add falls back to add_python
 
     p = build_problem(Run(map_name, k, objectives, instance, budget))
     t0 = time.perf_counter()
     res = lcbs(p, time_limit=budget)
     secs = time.perf_counter() - t0
     return (
-        f"kernel={_kernel.ENABLED} {map_name} k={k} obj={objectives} #{instance}:"
+        f"kernel={_kernel.ENABLED} counts={constraints._COUNTS is not None}"
+        f" {map_name} k={k} obj={objectives} #{instance}:"
         f" {res.status.value} total={list(res.total)} ct={res.stats.ct_expanded}"
         f" low={res.stats.low_level_searches} {secs:.2f} s"
     )
@@ -90,11 +97,12 @@ def main() -> int:
     v.add_argument("objectives", type=int)
     v.add_argument("instance", type=int)
     v.add_argument("--budget", type=float, default=30.0)
+    v.add_argument("--no-counts", action="store_true")
     a = ap.parse_args()
     if a.cmd == "searches":
         print(searches(a.map, a.robots, a.queries))
     else:
-        print(solve(a.map, a.k, a.objectives, a.instance, a.budget))
+        print(solve(a.map, a.k, a.objectives, a.instance, a.budget, not a.no_counts))
     return 0
 
 
