@@ -152,7 +152,11 @@ class LowLevelEnv:
         """Exact packed cost-to-go to ``goal`` from every cell (``None``: unreachable)."""
         h = self._h.get(goal)
         if h is None:
-            h = backward_dijkstra(self.grid.neighbors, self.packing.move, goal)
+            tab = self.kernel_table(goal) if _kernel.ENABLED else None
+            if tab is not None:  # the kernel's Dijkstra, packed: the same distances
+                h = _kernel.extension().packed(tab, self.packing.bits)
+            else:
+                h = backward_dijkstra(self.grid.neighbors, self.packing.move, goal)
             self._h[goal] = h
         return h
 

@@ -36,7 +36,13 @@ from planner.constraints import (
 )
 from planner.costs import CostModel, Objective
 from planner.grid import Grid
-from planner.lastar import LowLevelEnv, plan_single, plan_single_kernel, plan_single_python
+from planner.lastar import (
+    LowLevelEnv,
+    backward_dijkstra,
+    plan_single,
+    plan_single_kernel,
+    plan_single_python,
+)
 
 needs_kernel = pytest.mark.skipif(not _kernel.AVAILABLE, reason="the C kernel is not built")
 
@@ -147,10 +153,13 @@ def test_kernel_heuristic_is_the_backward_dijkstra(world, data):
     grid, costs, order, _ = world
     env = LowLevelEnv(grid, order, costs)
     goal = data.draw(st.sampled_from([int(c) for c in np.flatnonzero(grid.passable.ravel())]))
-    want = [None if h is None else _tiers(env, h) for h in env.heuristic(goal)]
+    packed = backward_dijkstra(grid.neighbors, env.packing.move, goal)
+    want = [None if h is None else _tiers(env, h) for h in packed]
     for relaxed in (False, True):
         tab = env.kernel_table(goal, relaxed)
         assert list(_kernel.extension().heuristic(tab)) == want
+        # what LowLevelEnv.heuristic returns when the kernel is on
+        assert _kernel.extension().packed(tab, env.packing.bits) == packed
 
 
 @needs_kernel

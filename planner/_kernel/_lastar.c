@@ -551,6 +551,64 @@ fail:
     return NULL;
 }
 
+/* packed(table, bits) -> list of Python ints: the Packing's integer of each cell's h (None:
+ * unreachable), sum(tier_r << bits * (width - 1 - r)); what planner.lastar.backward_dijkstra
+ * returns for the same goal */
+static PyObject *k_packed(PyObject *self, PyObject *args) {
+    PyObject *cap;
+    int bits;
+    if (!PyArg_ParseTuple(args, "Oi", &cap, &bits)) return NULL;
+    Table *t = (Table *)PyCapsule_GetPointer(cap, "mrcussp.table");
+    if (!t) return NULL;
+    if (bits < 1) {
+        PyErr_SetString(PyExc_ValueError, "packed: bits must be positive");
+        return NULL;
+    }
+    const int width = t->W - 1;
+    const int small = (long long)bits * width <= 62;
+    PyObject *shift = PyLong_FromLong(bits);
+    PyObject *out = PyList_New(t->size);
+    if (!shift || !out) goto fail;
+    for (int v = 0; v < t->size; v++) {
+        const i64 *hv = t->h + (size_t)v * t->W;
+        PyObject *item = NULL;
+        if (hv[0] < 0) {
+            item = Py_NewRef(Py_None);
+        } else if (small) {
+            i64 acc = 0;
+            for (int i = 0; i < t->W; i++) {
+                if (i == t->ccpos) continue;
+                if (hv[i] >> bits) {
+                    PyErr_SetString(PyExc_OverflowError, "packed: a tier exceeds its bits");
+                    goto fail;
+                }
+                acc = (acc << bits) | hv[i];
+            }
+            item = PyLong_FromLongLong(acc);
+        } else {
+            item = PyLong_FromLong(0);
+            for (int i = 0; item && i < t->W; i++) {
+                if (i == t->ccpos) continue;
+                PyObject *x = PyLong_FromLongLong(hv[i]);
+                PyObject *sh = x ? PyNumber_Lshift(item, shift) : NULL;
+                PyObject *sum = sh ? PyNumber_Add(sh, x) : NULL;
+                Py_XDECREF(x);
+                Py_XDECREF(sh);
+                Py_DECREF(item);
+                item = sum;
+            }
+        }
+        if (!item) goto fail;
+        PyList_SET_ITEM(out, v, item);
+    }
+    Py_DECREF(shift);
+    return out;
+fail:
+    Py_XDECREF(shift);
+    Py_XDECREF(out);
+    return NULL;
+}
+
 /* ---- LA* ------------------------------------------------------------------------------ */
 /* heap record: f (W), h (W), seq | cell, t, key */
 #define R_SEQ(W) (2 * (W))
@@ -811,6 +869,7 @@ static PyMethodDef methods[] = {
     {"graph", k_graph, METH_VARARGS, "graph(off, nbr, move, wait, width) -> capsule"},
     {"table", k_table, METH_VARARGS, "table(graph, goal, relaxed) -> capsule"},
     {"heuristic", k_heuristic, METH_O, "heuristic(table) -> per-cell cost-to-go tiers"},
+    {"packed", k_packed, METH_VARARGS, "packed(table, bits) -> per-cell packed cost-to-go"},
     {"plan", k_plan, METH_VARARGS, "LA* on one table (see planner/_kernel/__init__.py)"},
     {NULL, NULL, 0, NULL},
 };
