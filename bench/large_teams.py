@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
 import sys
 from pathlib import Path
@@ -33,9 +34,9 @@ from planner.instances import largest_component
 from planner.movingai import load_map, load_scen
 
 ROOT = Path(__file__).resolve().parents[1]
-#: ``../shared`` beside the checkout (a worktree under ``wt/`` looks one level further up)
-_CANDIDATES = [base / "shared" / "data" / "movingai" for base in (ROOT.parent, ROOT.parent.parent)]
-DATA = next((d for d in _CANDIDATES if d.is_dir()), _CANDIDATES[0])
+#: ``../shared`` beside the checkout; ``MRCUSSP_SHARED`` overrides it (as in lcbs_movingai)
+SHARED = Path(os.environ.get("MRCUSSP_SHARED", ROOT.parent / "shared"))
+DATA = SHARED / "data" / "movingai"
 MAPS = ("random-32-32-10", "warehouse-20-40-10-2-2", "room-32-32-4", "den312d")
 
 

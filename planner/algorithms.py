@@ -140,7 +140,8 @@ STAGE2_INFO: dict[Stage2, Stage2Info] = {
         ),
         Stage2Info(
             Stage2.ANYTIME,
-            "anytime: prioritised LA* + large-neighbourhood search, certified lower bound",
+            "anytime: LaCAM/PIBT first plan (prioritised LA* fallback) + large-neighbourhood"
+            " search, certified lower bound",
         ),
     )
 }

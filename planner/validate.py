@@ -149,21 +149,28 @@ def validate_plan(
             else:
                 seen[xy] = i
         if t + 1 < horizon:
+            # swaps in O(k) per step: index the moves ``a -> b`` at t, look up the reverse
+            moves: dict[tuple[XY, XY], list[int]] = {}
             for i in range(k):
-                for j in range(i + 1, k):
-                    if (
-                        at(i, t) == at(j, t + 1)
-                        and at(j, t) == at(i, t + 1)
-                        and at(i, t) != at(i, t + 1)
-                    ):
-                        out.append(
-                            Violation(
-                                "swap",
-                                f"robots {i} and {j} swap {at(i, t)}<->{at(j, t)} at t={t}",
-                                (i, j),
-                                t,
-                            )
-                        )
+                a, b = at(i, t), at(i, t + 1)
+                if a != b:
+                    moves.setdefault((a, b), []).append(i)
+            pairs = sorted(
+                (i, j)
+                for (a, b), movers in moves.items()
+                for i in movers
+                for j in moves.get((b, a), ())
+                if i < j
+            )
+            for i, j in pairs:  # the order of the former all-pairs scan: i, then j
+                out.append(
+                    Violation(
+                        "swap",
+                        f"robots {i} and {j} swap {at(i, t)}<->{at(j, t)} at t={t}",
+                        (i, j),
+                        t,
+                    )
+                )
     if costs is not None:
         if len(costs) != k:
             out.append(Violation("cost", f"{len(costs)} cost vectors for {k} robots"))

@@ -1,9 +1,11 @@
 """Anytime lexicographic planning for large teams with a certified gap (issue #16).
 
-A first plan by prioritised planning with LA* (:mod:`.prioritized`), improved by
-large-neighbourhood search in the manner of MAPF-LNS (Li et al. 2021; :mod:`.lns`,
-:mod:`.neighbourhood`) whose replanner is prioritised planning (not LCBS), and a certified
-lower bound, the sum of the robots' LA* optima under the order. The answer is ``optimal``
+A first plan by LaCAM with PIBT under the lexicographic order (:mod:`.lacam`, over the
+per-goal cost-to-go tables of :mod:`.distance`; prioritised planning with LA*,
+:mod:`.prioritized`, when it fails), improved by large-neighbourhood search in the manner
+of MAPF-LNS (Li et al. 2021; :mod:`.lns`, :mod:`.neighbourhood`) whose replanner is
+prioritised planning (not LCBS), and a certified lower bound, the sum of the robots' LA*
+optima under the order. The answer is ``optimal``
 when the plan's total meets the bound, else ``feasible`` with the best plan and the gap.
 
 >>> from planner.grid import Grid

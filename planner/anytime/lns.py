@@ -10,9 +10,14 @@ sum-of-costs):
 
 1. ``LB = sum_i c_i*``: a certified lower bound. Each ``c_i >=_theta c_i*`` and lexicographic
    order is compatible with addition, so every conflict-free plan has
-   ``sum_i c_i >=_theta LB``. Its leading component bounds the leading objective's total
-   outright; a lower component bounds that objective only among plans tied above it.
-2. A first plan by prioritised planning with LA* (:mod:`.prioritized`).
+   ``sum_i c_i >=_theta LB``. ``c_i* = h_{g_i}(s_i)`` is read off the per-goal
+   cost-to-go tables (:mod:`.distance`), with no search. Its leading component bounds
+   the leading objective's total outright; a lower component bounds that objective only
+   among plans tied above it.
+2. A first plan by LaCAM with PIBT under the order (:mod:`.lacam`, Okumura 2022/2023):
+   fast on hundreds of robots but greedy; when it fails (a plan past the ``horizon``, or no
+   plan within its share of the budget, half of what is left) by prioritised planning
+   with LA* (:mod:`.prioritized`) instead (:attr:`AnytimeConfig.first`).
 3. Repeat until the budget ends or the plan's total equals ``LB`` (then it is proved
    lexicographically optimal: status ``optimal``): destroy a neighbourhood
    (:mod:`.neighbourhood`, kind chosen by ALNS weights), replan its robots in a random order
@@ -32,7 +37,10 @@ from __future__ import annotations
 import random
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from enum import Enum
 
+from planner.anytime.distance import DistanceTables
+from planner.anytime.lacam import Exhausted, lacam
 from planner.anytime.neighbourhood import (
     Adaptive,
     Kind,
@@ -42,6 +50,7 @@ from planner.anytime.neighbourhood import (
     by_random_walk,
 )
 from planner.anytime.prioritized import first_plan, optima, plan_in_order
+from planner.anytime.reservation import Reservation
 from planner.budget import Budget, BudgetExceeded
 from planner.costs import Number
 from planner.lastar import LowLevelEnv, SinglePath
@@ -52,9 +61,17 @@ from planner.result import PlanResult, SearchStats, Status, StopReason
 DEFAULT_SECONDS = 10.0
 
 
+class FirstPlan(str, Enum):
+    """How the first plan is found."""
+
+    LACAM = "lacam"  #: LaCAM + PIBT under the order, prioritised planning if it fails
+    PRIORITIZED = "prioritized"  #: prioritised planning with LA* only
+
+
 @dataclass(frozen=True)
 class AnytimeConfig:
     neighbourhood: int = 8  #: robots released per LNS iteration (MAPF-LNS's default)
+    first: FirstPlan = FirstPlan.LACAM
     seed: int = 0  #: seeds priority restarts, neighbourhoods and replanning orders
     gamma: float = 0.1  #: ALNS reaction factor
     #: first-plan priorities: smallest packed optimum first (see :mod:`.prioritized`);
@@ -85,6 +102,7 @@ class AnytimeSolve:
     accepted: int = 0
     restarts: int = 0  #: repairs of the first plan (robots that found no path)
     weights: dict[str, float] = field(default_factory=dict)
+    first_plan: str = ""  #: which planner found the first plan (``lacam``, ``prioritized``)
 
 
 def anytime(
@@ -134,18 +152,28 @@ def anytime(
         )
 
     searches = 0
-    try:
-        opt = optima(env, starts, goals, budget)
-    except BudgetExceeded as stop:
-        return AnytimeSolve(result(Status.TIMEOUT, stop.reason))
-    searches = k
-    if any(p is None for p in opt):
+    tables = DistanceTables(env)
+    opt: list[SinglePath | None] = []
+    if horizon is None:  # c_i* = h_{g_i}(s_i): no search
+        tables.prefetch(goals)
+        budget.check()
+        h0 = [int(tables.row(g)[s]) for s, g in zip(starts, goals, strict=True)]
+        reachable = all(x != tables.unreachable for x in h0)
+        best_single = [tables.packed(x) for x in h0]
+    else:  # the horizon caps arrival times: the optimum within it is an LA* search
+        try:
+            opt = optima(env, starts, goals, budget)
+        except BudgetExceeded as stop:
+            return AnytimeSolve(result(Status.TIMEOUT, stop.reason))
+        searches = k
+        reachable = all(p is not None for p in opt)
+        best_single = [p.cost for p in opt if p is not None]
+    if not reachable:
         # a robot that cannot reach its goal alone (within the horizon) cannot in any plan
         limited = horizon is not None
         return AnytimeSolve(
             result(Status.INFEASIBLE, StopReason.EXHAUSTED, horizon_limited=limited)
         )
-    best_single = [p.cost for p in opt if p is not None]
     lb_q = pk.unpack(sum(best_single))
     lower = cm.to_units(lb_q)
 
@@ -162,14 +190,33 @@ def anytime(
         if on_progress is not None:
             on_progress(p)
 
-    sign = 1 if cfg.shortest_first else -1
-    priority = sorted(range(k), key=lambda a: sign * best_single[a])
-    try:
-        alone = [p for p in opt if p is not None]
-        paths, res, restarts = first_plan(env, starts, goals, priority, alone, rng, budget)
-    except BudgetExceeded as stop:
-        return AnytimeSolve(result(Status.TIMEOUT, stop.reason, lower_bound=lower))
-    searches += k
+    paths: dict[int, SinglePath] | None = None
+    restarts = 0
+    method = FirstPlan.LACAM
+    if cfg.first is FirstPlan.LACAM:
+        try:
+            paths = _first_by_lacam(env, tables, starts, goals, budget, horizon, cfg.seed)
+        except Exhausted:  # LaCAM is complete: no plan exists
+            return AnytimeSolve(result(Status.INFEASIBLE, StopReason.EXHAUSTED, lower_bound=lower))
+        except BudgetExceeded as stop:  # the whole budget went on LaCAM
+            return AnytimeSolve(result(Status.TIMEOUT, stop.reason, lower_bound=lower))
+    if paths is not None:
+        res = Reservation(env.grid.size)
+        for a, p in paths.items():
+            res.add(a, p.cells)
+    else:
+        method = FirstPlan.PRIORITIZED
+        sign = 1 if cfg.shortest_first else -1
+        priority = sorted(range(k), key=lambda a: sign * best_single[a])
+        try:
+            if not opt:
+                opt = optima(env, starts, goals, budget)
+                searches += k
+            alone = [p for p in opt if p is not None]
+            paths, res, restarts = first_plan(env, starts, goals, priority, alone, rng, budget)
+        except BudgetExceeded as stop:
+            return AnytimeSolve(result(Status.TIMEOUT, stop.reason, lower_bound=lower))
+        searches += k
     first_s = budget.elapsed()
     cur: dict[int, SinglePath] = dict(paths)
     total = sum(p.cost for p in cur.values())
@@ -200,7 +247,9 @@ def anytime(
                 res.remove(a)
             replan = sorted(hood)
             rng.shuffle(replan)
-            new, failed = plan_in_order(env, starts, goals, replan, res, budget)
+            new, failed = plan_in_order(
+                env, starts, goals, replan, res, budget, cap=old, lower=best_single
+            )
             searches += len(new) + (failed is not None)
             gain = 0
             if failed is None and sum(p.cost for p in new.values()) < old:
@@ -240,4 +289,41 @@ def anytime(
         accepted,
         restarts,
         {kd.value: w for kd, w in adaptive.weights.items()},
+        method.value,
     )
+
+
+def _first_by_lacam(
+    env: LowLevelEnv,
+    tables: DistanceTables,
+    starts: Sequence[int],
+    goals: Sequence[int],
+    budget: Budget,
+    horizon: int | None,
+    seed: int,
+) -> dict[int, SinglePath] | None:
+    """LaCAM's plan under half of what is left of ``budget`` (``None``: it did not fit).
+
+    Raises :class:`.lacam.Exhausted` (no plan exists) only without a horizon, and
+    :class:`BudgetExceeded` when the whole budget is spent.
+    """
+    left_s = None if budget.seconds is None else (budget.seconds - budget.elapsed()) / 2
+    left_x = None
+    if budget.max_expansions is not None:
+        left_x = (budget.max_expansions - budget.expansions) // 2
+    share = Budget(left_s, left_x)
+    try:
+        plan = lacam(env, tables, starts, goals, budget=share, seed=seed)
+    except BudgetExceeded:
+        plan = None
+    except Exhausted:
+        if horizon is not None:  # the horizon may still leave PP nothing: let it say so
+            plan = None
+        else:
+            raise
+    finally:
+        budget.expansions += share.expansions
+    if plan is None or (horizon is not None and max(len(p.cells) for p in plan) - 1 > horizon):
+        budget.check()  # nothing left for prioritised planning: a timeout
+        return None
+    return dict(enumerate(plan))

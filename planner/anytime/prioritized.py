@@ -52,18 +52,30 @@ def plan_in_order(
     order: Sequence[int],
     res: Reservation,
     budget: Budget | None,
+    cap: int | None = None,
+    lower: Sequence[int] = (),
 ) -> tuple[dict[int, SinglePath], int | None]:
     """Plan ``order``'s robots one by one against ``res`` (which gains each new path).
 
     Returns the new paths and ``None``, or the paths so far and the first robot that found
-    no path (its predecessors stay fixed in ``res``; the caller releases them).
+    no path (its predecessors stay fixed in ``res``; the caller releases them). With a
+    ``cap`` (packed) and each robot's packed ``lower`` bound, it also stops at the first
+    robot from which the new paths so far plus the bounds of the rest reach ``cap``: the
+    neighbourhood can then no longer beat it (LNS's early rejection).
     """
     out: dict[int, SinglePath] = {}
+    rest = sum(lower[a] for a in order) if cap is not None else 0
+    spent = 0
     for a in order:
+        if cap is not None:
+            if spent + rest >= cap:
+                return out, a
+            rest -= lower[a]
         p = plan_single(env, starts[a], goals[a], res.constraints(goals[a]), budget=budget)
         if p is None:
             return out, a
         out[a] = p
+        spent += p.cost
         res.add(a, p.cells)
     return out, None
 

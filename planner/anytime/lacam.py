@@ -1,0 +1,227 @@
+"""First plan for large teams: LaCAM over configurations with PIBT as its generator.
+
+Okumura, *PIBT* (AIJ 2022) and *LaCAM* (AAAI 2023), in the form of py-lacam, adapted to a
+lexicographic order ``theta``. It is the LaCAM of the 2023 paper (no LaCAM* rewiring): its
+aim here is a valid joint plan fast, which large-neighbourhood search then improves.
+
+Notation: ``Q`` a configuration (one cell per robot), ``Q_from -> Q_to`` one joint step,
+``h_i`` robot i's lexicographic cost-to-go table (:mod:`.distance`), ``N`` a high-level
+node (a configuration reached, its robot order and its low-level tree), ``C`` a low-level
+node (constraints ``who[d]`` must move to ``where[d]``).
+
+Lexicographic choices (the adaptation):
+
+* a robot ranks its candidate cells ``u`` (neighbours and its own cell) by the packed
+  one-step look-ahead ``c(v, u) + h_i(u)`` under ``theta``: the first candidate is the
+  first step of a lexicographically optimal path; ties go to cells nobody occupies, then
+  to a seeded random draw;
+* priorities are PIBT's (grow by one per step away from the goal, drop to the fractional
+  part on arrival); the fractional tie-break ``eps_i`` ranks robots by their packed
+  optimum ``h_i(s_i)``: the robot with the lexicographically costlier trip goes first.
+
+Algorithm (LaCAM): depth-first search over configurations from the starts; each node
+lazily enumerates a tree of constraints; for each, PIBT completes a next configuration
+that obeys them; unseen configurations become new nodes. A node whose configuration puts
+every robot on its goal ends the search; a robot's path is cut at its last arrival at its
+goal (it parks there from then on).
+
+Guarantees: every step is a wait or a move on the grid, with no two robots on one cell
+and no swap; a robot that has parked is never entered again (its goal stays its own), so
+the plan has none of the validator's conflicts. LaCAM is complete: an exhausted search
+means no conflict-free plan exists. Costs are NOT optimal (nor bounded): PIBT is greedy.
+The budget is charged one expansion per robot per generated configuration.
+
+>>> from planner.grid import Grid
+>>> from planner.costs import CostModel
+>>> from planner.lastar import LowLevelEnv
+>>> g = Grid.from_strings(["....", ".@@.", "...."])
+>>> env = LowLevelEnv(g, CostModel.unit(g).order())
+>>> plan = lacam(env, DistanceTables(env), [0, 11], [3, 8])
+>>> [len(p.cells) - 1 for p in plan], [env.packing.unpack(p.cost) for p in plan]
+([3, 3], [(3,), (3,)])
+"""
+
+from __future__ import annotations
+
+import random
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from planner.anytime.distance import DistanceTables
+from planner.budget import Budget
+from planner.lastar import LowLevelEnv, SinglePath
+
+NIL = -1
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """A low-level node ``C``: robots ``who[d]`` must step to ``where[d]``."""
+
+    who: tuple[int, ...] = ()
+    where: tuple[int, ...] = ()
+
+    @property
+    def depth(self) -> int:
+        return len(self.who)
+
+    def child(self, i: int, v: int) -> Constraint:
+        return Constraint((*self.who, i), (*self.where, v))
+
+
+@dataclass(eq=False)
+class HighNode:
+    """A high-level node ``N`` (mutable: its low-level tree is consumed lazily)."""
+
+    Q: tuple[int, ...]
+    parent: HighNode | None
+    priority: list[float]
+    order: list[int]
+    tree: deque[Constraint] = field(default_factory=lambda: deque([Constraint()]))
+
+
+class Exhausted(Exception):
+    """LaCAM explored every configuration: no conflict-free plan exists."""
+
+
+def lacam(
+    env: LowLevelEnv,
+    tables: DistanceTables,
+    starts: Sequence[int],
+    goals: Sequence[int],
+    *,
+    budget: Budget | None = None,
+    seed: int = 0,
+) -> list[SinglePath]:
+    """A conflict-free joint plan, one :class:`SinglePath` per robot (packed costs).
+
+    Raises :class:`Exhausted` when none exists (LaCAM is complete) and
+    :class:`planner.budget.BudgetExceeded` when ``budget`` ends first.
+    """
+    k = len(starts)
+    rng = random.Random(seed)
+    grid = env.grid
+    pk = env.packing
+    tables.prefetch(goals)
+    h = [tables.row(g) for g in goals]
+    inf = tables.unreachable
+    # step costs in the tables' encoding: entering u (a move) or waiting at v
+    step_move = [tables.encode_move(u) for u in range(grid.size)]
+    step_wait = [tables.encode_wait(v) for v in range(grid.size)]
+    nbrs = grid.neighbors
+    goal_t = tuple(goals)
+    # eps_i: the lexicographically costlier trip first (ties by index)
+    opt = [int(h[i][starts[i]]) for i in range(k)]
+    rank = sorted(range(k), key=lambda i: (opt[i], -i))
+    eps = [0.0] * k
+    for r, i in enumerate(rank):
+        eps[i] = r / (k + 1)  # in [0, 1): a tie-break below every whole priority
+
+    def make_node(Q: tuple[int, ...], parent: HighNode | None) -> HighNode:
+        if parent is None:
+            pri = [eps[i] + (0 if Q[i] == goal_t[i] else 1) for i in range(k)]
+        else:
+            pp = parent.priority
+            pri = [pp[i] + 1 if Q[i] != goal_t[i] else pp[i] - int(pp[i]) for i in range(k)]
+        order = sorted(range(k), key=lambda i: -pri[i])
+        return HighNode(Q, parent, pri, order)
+
+    occ_now = [NIL] * grid.size
+    occ_nxt = [NIL] * grid.size
+
+    def pibt(Q_from: tuple[int, ...], Q_to: list[int], i: int) -> bool:
+        """PIBT for robot i: reserve its next cell, pushing lower robots by inheritance."""
+        v = Q_from[i]
+        hi = h[i]
+        cand = [(step_wait[v] + int(hi[v]), occ_now[v] not in (NIL, i), rng.random(), v)]
+        for u in nbrs[v]:
+            d = int(hi[u])
+            if d < inf:
+                cand.append((step_move[u] + d, occ_now[u] != NIL, rng.random(), u))
+        cand.sort()
+        for _, _, _, u in cand:
+            if occ_nxt[u] != NIL:  # vertex conflict
+                continue
+            j = occ_now[u]
+            if j != NIL and Q_to[j] == v:  # swap conflict
+                continue
+            Q_to[i] = u
+            occ_nxt[u] = i
+            if j != NIL and j != i and Q_to[j] == NIL and not pibt(Q_from, Q_to, j):
+                continue  # j could not move away; u is j's now, try the next cell
+            return True
+        Q_to[i] = v  # no cell secured: stay (the caller decides whether that is valid)
+        occ_nxt[v] = i
+        return False
+
+    def generate(N: HighNode, C: Constraint) -> tuple[int, ...] | None:
+        """The configuration after ``N.Q`` that obeys ``C``, completed by PIBT (or None)."""
+        Q_from = N.Q
+        Q_to = [NIL] * k
+        for i in range(k):
+            occ_now[Q_from[i]] = i
+        try:
+            for i, u in zip(C.who, C.where, strict=True):
+                j = occ_now[u]
+                if occ_nxt[u] != NIL or (j != NIL and Q_to[j] == Q_from[i]):
+                    return None  # the constraints collide
+                Q_to[i] = u
+                occ_nxt[u] = i
+            for i in N.order:
+                if Q_to[i] == NIL and not pibt(Q_from, Q_to, i):
+                    return None
+            return tuple(Q_to)
+        finally:
+            for i in range(k):
+                occ_now[Q_from[i]] = NIL
+                if Q_to[i] != NIL:
+                    occ_nxt[Q_to[i]] = NIL
+
+    root = make_node(tuple(starts), None)
+    open_: list[HighNode] = [root]
+    explored: dict[tuple[int, ...], HighNode] = {root.Q: root}
+    while open_:
+        N = open_[-1]
+        if N.Q == goal_t:
+            return _paths(N, goals, pk.move, pk.wait)
+        if not N.tree:
+            open_.pop()
+            continue
+        C = N.tree.popleft()
+        if C.depth < k:  # grow the tree lazily: the next robot's every choice
+            i = N.order[C.depth]
+            v = N.Q[i]
+            nxt = [v, *nbrs[v]]
+            rng.shuffle(nxt)
+            N.tree.extend(C.child(i, u) for u in nxt)
+        if budget is not None:
+            budget.charge(k)
+        Q_new = generate(N, C)
+        if Q_new is None or Q_new in explored:
+            continue
+        node = make_node(Q_new, N)
+        explored[Q_new] = node
+        open_.append(node)
+    raise Exhausted
+
+
+def _paths(
+    N: HighNode, goals: Sequence[int], move: Sequence[int], wait: Sequence[int]
+) -> list[SinglePath]:
+    """Each robot's path along the configurations, cut at its last arrival at its goal."""
+    configs: list[tuple[int, ...]] = []
+    node: HighNode | None = N
+    while node is not None:
+        configs.append(node.Q)
+        node = node.parent
+    configs.reverse()
+    out = []
+    for i, g in enumerate(goals):
+        end = len(configs) - 1
+        while end > 0 and configs[end - 1][i] == g:
+            end -= 1
+        cells = tuple(q[i] for q in configs[: end + 1])
+        cost = sum(wait[b] if a == b else move[b] for a, b in zip(cells, cells[1:], strict=False))
+        out.append(SinglePath(cells, cost, 0))
+    return out

@@ -1,0 +1,184 @@
+"""The first-plan stage of the anytime planner: distance tables, LaCAM/PIBT, linear validator.
+
+No test asserts timing; budgets are expansion caps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import event, given, settings
+from hypothesis import strategies as st
+
+from planner import CostModel, Grid, MapfProblem, Objective, Status, validate_plan
+from planner.anytime import AnytimeConfig, anytime
+from planner.anytime.distance import DistanceTables
+from planner.anytime.lacam import Exhausted, lacam
+from planner.anytime.lns import FirstPlan
+from planner.lastar import LowLevelEnv
+from planner.validate import Violation
+from tests.instances import small_instances
+from tests.oracle import oracle_total
+
+
+def env_of(problem: MapfProblem, order) -> LowLevelEnv:
+    return LowLevelEnv(problem.grid, problem.costs.order(order), problem.costs)
+
+
+@settings(max_examples=60, deadline=None)
+@given(small_instances(max_side=6, max_agents=3, values=(0, 1, 2, 5)), st.booleans())
+def test_tables_equal_the_lastar_heuristic(inst, real):
+    problem, order = inst
+    if real:  # quantised real layers: the packed Dijkstra fallback
+        objs = tuple(Objective(o.name, o.layer / 3.0 + 0.25) for o in problem.costs.objectives)
+        problem = MapfProblem(
+            problem.grid, CostModel(problem.grid, objs), problem.starts, problem.goals
+        )
+    env = env_of(problem, order)
+    d = DistanceTables(env)
+    event(f"vectorised {d.vectorised}")
+    for g in problem.goal_cells:
+        row = d.row(g)
+        for v in range(problem.grid.size):
+            want = env.distance(v, g)
+            got = int(row[v])
+            assert (want is None) == (got == d.unreachable)
+            if want is not None:
+                assert d.packed(got) == want
+
+
+@settings(max_examples=120, deadline=None)
+@given(small_instances(max_side=5, max_agents=4))
+def test_lacam_plans_validate_and_exhaustion_means_no_plan(inst):
+    problem, order = inst
+    env = env_of(problem, order)
+    d = DistanceTables(env)
+    try:
+        plan = lacam(env, d, problem.start_cells, problem.goal_cells)
+    except Exhausted:
+        # unreachable goals aside, only a brute force can confirm: there is none
+        if len(problem.starts) <= 3:
+            assert oracle_total(problem, order) is None
+        event("exhausted")
+        return
+    g = problem.grid
+    paths = [[g.xy(c) for c in p.cells] for p in plan]
+    costs = [problem.costs.to_units(env.packing.unpack(p.cost)) for p in plan]
+    assert validate_plan(problem, paths, costs) == []
+    event("plan")
+
+
+def test_lacam_on_a_crowded_corridor_loop():
+    """Eight robots on a ring of ten cells, each three cells on: they must all rotate
+    together (PIBT pushes, LaCAM backtracks); the plan validates."""
+    grid = Grid.from_strings(["....", ".@@.", "...."])
+    ring = [(0, 0), (1, 0), (2, 0), (3, 0), (3, 1), (3, 2), (2, 2), (1, 2), (0, 2), (0, 1)]
+    starts = ring[:8]
+    goals = [ring[(i + 3) % len(ring)] for i in range(8)]
+    p = MapfProblem(grid, CostModel.unit(grid), starts, goals)
+    env = env_of(p, None)
+    plan = lacam(env, DistanceTables(env), p.start_cells, p.goal_cells)
+    assert validate_plan(p, [[grid.xy(c) for c in q.cells] for q in plan]) == []
+
+
+def test_lacam_exhausts_on_a_swap_in_a_dead_end():
+    grid = Grid.from_strings([".."])
+    p = MapfProblem(grid, CostModel.unit(grid), ((0, 0), (1, 0)), ((1, 0), (0, 0)))
+    env = env_of(p, None)
+    try:
+        lacam(env, DistanceTables(env), p.start_cells, p.goal_cells)
+    except Exhausted:
+        pass
+    else:  # pragma: no cover - the assertion names the failure
+        raise AssertionError("two robots cannot swap on two cells")
+    res = anytime(p, max_expansions=10_000).result
+    assert res.status is Status.INFEASIBLE and res.paths == ()
+
+
+def crowded(k: int = 14, seed: int = 3) -> MapfProblem:
+    grid = Grid.from_strings(["......", "......", "..@@..", "......", "......", "......"])
+    rng = np.random.default_rng(seed)
+    free = [(x, y) for y in range(6) for x in range(6) if grid.is_free((x, y))]
+    idx = rng.permutation(len(free))
+    layer = rng.integers(1, 6, size=(6, 6)).astype(float)
+    cm = CostModel(grid, (Objective("time", np.ones((6, 6))), Objective("risk", layer)))
+    return MapfProblem(grid, cm, [free[i] for i in idx[:k]], [free[i] for i in idx[k : 2 * k]])
+
+
+def test_both_first_plans_validate_and_lacam_is_the_default():
+    p = crowded()
+    a = anytime(p, (1, 0), max_expansions=20_000)
+    b = anytime(p, (1, 0), max_expansions=20_000, config=AnytimeConfig(first=FirstPlan.PRIORITIZED))
+    assert a.first_plan == "lacam" and b.first_plan == "prioritized"
+    for sol in (a, b):
+        r = sol.result
+        assert r.solved and validate_plan(p, r.paths, r.costs) == []
+        assert r.lower_bound is not None
+        order = (1, 0)
+        assert tuple(r.total[i] for i in order) >= tuple(r.lower_bound[i] for i in order)
+
+
+def test_a_horizon_too_short_for_lacam_falls_back_to_prioritised_planning():
+    grid = Grid.from_strings(["....."])
+    p = MapfProblem(grid, CostModel.unit(grid), ((0, 0),), ((4, 0),))
+    sol = anytime(p, max_expansions=10_000, horizon=4)
+    assert sol.result.status is Status.OPTIMAL and sol.first_plan == "lacam"
+    sol = anytime(p, max_expansions=10_000, horizon=3)
+    assert sol.result.status is Status.INFEASIBLE
+
+
+# -- the validator's linear swap check against the all-pairs definition ----------------------
+def swaps_all_pairs(paths) -> list[tuple[tuple[int, int], int]]:
+    """The definition: robots i < j swap at t when each moves onto the other's cell."""
+    horizon = max(len(p) for p in paths)
+
+    def at(i, t):
+        return paths[i][t] if t < len(paths[i]) else paths[i][-1]
+
+    out = []
+    for t in range(horizon - 1):
+        for i in range(len(paths)):
+            for j in range(i + 1, len(paths)):
+                if (
+                    at(i, t) == at(j, t + 1)
+                    and at(j, t) == at(i, t + 1)
+                    and at(i, t) != at(i, t + 1)
+                ):
+                    out.append(((i, j), t))
+    return out
+
+
+@st.composite
+def walks(draw):
+    """Random walks on a 3x3 open grid, many of them meeting and swapping."""
+    k = draw(st.integers(2, 6))
+    grid = Grid.from_strings(["...", "...", "..."])
+    paths = []
+    for _ in range(k):
+        v = draw(st.sampled_from(range(9)))
+        p = [v]
+        for _ in range(draw(st.integers(0, 6))):
+            v = draw(st.sampled_from((*grid.neighbors[v], v)))
+            p.append(v)
+        paths.append([grid.xy(c) for c in p])
+    starts = [p[0] for p in paths]
+    goals = [p[-1] for p in paths]
+    return grid, starts, goals, paths
+
+
+@settings(max_examples=200, deadline=None)
+@given(walks())
+def test_linear_swap_check_finds_exactly_the_all_pairs_swaps_in_order(w):
+    grid, starts, goals, paths = w
+    if len(set(starts)) < len(starts) or len(set(goals)) < len(goals):  # not a problem
+        return
+    p = MapfProblem(grid, CostModel.unit(grid), starts, goals)
+    got = [(v.robots, v.time) for v in validate_plan(p, paths) if v.kind == "swap"]
+    assert got == swaps_all_pairs(paths)
+    event(f"swaps {min(len(got), 3)}")
+
+
+def test_swap_violation_message_is_unchanged():
+    grid = Grid.from_strings(["..."])
+    p = MapfProblem(grid, CostModel.unit(grid), ((0, 0), (1, 0)), ((1, 0), (0, 0)))
+    bad = validate_plan(p, [[(0, 0), (1, 0)], [(1, 0), (0, 0)]])
+    assert bad == [Violation("swap", "robots 0 and 1 swap (0, 0)<->(1, 0) at t=0", (0, 1), 0)]
