@@ -131,6 +131,19 @@ class DistanceTables:
             out += ((value >> s) & ((1 << b) - 1)) << (pk.bits * (m - 1 - r))
         return out
 
+    def descend(self, start: int, goal: int) -> tuple[int, ...]:
+        """A lexicographically optimal solo path ``start -> goal`` read off the table: each
+        step enters a neighbour ``u`` with ``c(u) + h(u) = h(v)`` (the first such, in the
+        grid's neighbour order). ``start`` must reach ``goal``."""
+        row = self.row(goal)
+        nbrs = self.env.grid.neighbors
+        v, out = start, [start]
+        while v != goal:
+            hv = int(row[v])
+            v = next(u for u in nbrs[v] if self._step_move[u] + int(row[u]) == hv)
+            out.append(v)
+        return tuple(out)
+
     def prefetch(self, goals: Iterable[int]) -> None:
         """Compute the tables of ``goals`` not cached yet (vectorised in batches)."""
         todo = sorted({g for g in goals if g not in self._rows})

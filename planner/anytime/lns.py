@@ -39,6 +39,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
+from planner.anytime.bound import pairwise_bound
 from planner.anytime.distance import DistanceTables
 from planner.anytime.lacam import Exhausted, lacam
 from planner.anytime.neighbourhood import (
@@ -72,6 +73,12 @@ class FirstPlan(str, Enum):
 class AnytimeConfig:
     neighbourhood: int = 8  #: robots released per LNS iteration (MAPF-LNS's default)
     first: FirstPlan = FirstPlan.LACAM
+    #: after a LaCAM plan, try prioritised planning in a third of the remaining budget and
+    #: start LNS from whichever total is lower
+    polish: bool = True
+    #: share of the remaining budget spent raising the bound by pairwise LCBS (0: off)
+    pairwise_share: float = 0.2
+    max_pairs: int | None = 256  #: conflicting pairs solved at most for the bound
     seed: int = 0  #: seeds priority restarts, neighbourhoods and replanning orders
     gamma: float = 0.1  #: ALNS reaction factor
     #: first-plan priorities: smallest packed optimum first (see :mod:`.prioritized`);
@@ -221,6 +228,35 @@ def anytime(
     cur: dict[int, SinglePath] = dict(paths)
     total = sum(p.cost for p in cur.values())
     report(0, "first", total)
+    if method is FirstPlan.LACAM and cfg.polish and horizon is None and k > 1:
+        # PIBT is greedy: prioritised planning, when it succeeds in its share of the
+        # budget, usually starts LNS from a much lower total (kept only if lower)
+        sign = 1 if cfg.shortest_first else -1
+        priority = sorted(range(k), key=lambda a: sign * best_single[a])
+        alone = [
+            SinglePath(tables.descend(starts[a], goals[a]), best_single[a], 0) for a in range(k)
+        ]
+        share = _share(budget, 1 / 3)
+        try:
+            pp, pp_res, restarts = first_plan(env, starts, goals, priority, alone, rng, share)
+            searches += k
+            pp_total = sum(p.cost for p in pp.values())
+            if pp_total < total:
+                cur, res, total = dict(pp), pp_res, pp_total
+                report(0, FirstPlan.PRIORITIZED.value, total)
+        except BudgetExceeded:
+            pass
+        finally:
+            budget.expansions += share.expansions
+    if cfg.pairwise_share > 0 and k > 1 and pk.unpack(total) != lb_q:
+        # raise the bound: pairwise LCBS optima over a matching (:mod:`.bound`)
+        share = _share(budget, cfg.pairwise_share)
+        pb = pairwise_bound(problem, env, tables, share, max_pairs=cfg.max_pairs)
+        budget.expansions += share.expansions
+        if pb.bound != lb_q and not pb.infeasible:  # (infeasible cannot be: a plan exists)
+            lb_q = pb.bound
+            lower = cm.to_units(lb_q)
+            report(0, "bound", total)
     adaptive = Adaptive(rng, cfg.gamma)
     tabu: set[int] = set()
     lead_unit = 1 << (pk.bits * (pk.width - 1))  # one unit of the leading tier, packed
@@ -307,11 +343,7 @@ def _first_by_lacam(
     Raises :class:`.lacam.Exhausted` (no plan exists) only without a horizon, and
     :class:`BudgetExceeded` when the whole budget is spent.
     """
-    left_s = None if budget.seconds is None else (budget.seconds - budget.elapsed()) / 2
-    left_x = None
-    if budget.max_expansions is not None:
-        left_x = (budget.max_expansions - budget.expansions) // 2
-    share = Budget(left_s, left_x)
+    share = _share(budget, 1 / 2)
     try:
         plan = lacam(env, tables, starts, goals, budget=share, seed=seed)
     except BudgetExceeded:
@@ -327,3 +359,12 @@ def _first_by_lacam(
         budget.check()  # nothing left for prioritised planning: a timeout
         return None
     return dict(enumerate(plan))
+
+
+def _share(budget: Budget, fraction: float) -> Budget:
+    """A fresh budget of ``fraction`` of what is left of ``budget`` (time and expansions)."""
+    left_s = None if budget.seconds is None else (budget.seconds - budget.elapsed()) * fraction
+    left_x = None
+    if budget.max_expansions is not None:
+        left_x = int((budget.max_expansions - budget.expansions) * fraction)
+    return Budget(left_s, left_x)

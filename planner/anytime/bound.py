@@ -1,0 +1,170 @@
+"""A stronger certified lower bound: pairwise LCBS optima over a matching of robot pairs.
+
+Paper notation: ``c_i*`` robot i's optimum alone; ``OPT_ij`` the lexicographically least
+total of robots i and j planned together, alone on the map (an exact LCBS solve, the same
+conflict rules: vertex, swap, stay-at-goal); ``Delta_ij = OPT_ij - c_i* - c_j*``, a cost
+vector with ``Delta_ij >=_theta 0``.
+
+The bound. For a set ``M`` of *disjoint* pairs,
+
+    LB_M = sum_i c_i* + sum_{(i, j) in M} Delta_ij.
+
+Why it is certified: every conflict of the validator involves two robots, so any
+conflict-free joint plan restricted to robots i and j is a conflict-free plan for the pair,
+hence ``c_i + c_j >=_theta OPT_ij``; the pairs of ``M`` are disjoint, the other robots have
+``c_a >=_theta c_a*``, and lexicographic order is compatible with addition, so the total of
+every plan is ``>=_theta LB_M``. It is the matching form of the weighted pairwise
+dependency bound of CBSH (Li, Felner, Boyarski et al. IJCAI 2019); the full weighted
+vertex cover is not solved. A horizon only removes plans, so pairs solved without it still
+bound the optimum within it.
+
+Which pairs: only pairs whose solo optimal paths conflict can have ``Delta > 0`` (otherwise
+those two paths are a joint plan at ``c_i* + c_j*``). They are solved in the order found
+(earliest conflict first) while the budget lasts; a pair whose LCBS does not prove its
+optimum in its small budget contributes nothing. ``M`` is chosen greedily by ``Delta``,
+largest first. A pair proved to have no joint plan proves the whole problem infeasible.
+
+>>> from planner.grid import Grid
+>>> from planner.costs import CostModel
+>>> from planner.lastar import LowLevelEnv
+>>> from planner.problem import MapfProblem
+>>> from planner.anytime.distance import DistanceTables
+>>> from planner.budget import Budget
+>>> g = Grid.from_strings(["....", ".@@.", "...."])  # a ring: head-on robots must detour
+>>> p = MapfProblem(g, CostModel.unit(g), ((0, 0), (3, 0)), ((3, 0), (0, 0)))
+>>> env = LowLevelEnv(g, p.costs.order(), p.costs)
+>>> pb = pairwise_bound(p, env, DistanceTables(env), Budget(5.0))
+>>> pb.solo, pb.bound, pb.pairs_solved  # one robot takes the 7-step way round
+((6,), (10,), 1)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from planner.anytime.distance import DistanceTables
+from planner.budget import Budget
+from planner.lastar import LowLevelEnv
+from planner.lcbs import lcbs
+from planner.problem import MapfProblem
+from planner.result import Status
+
+#: low-level expansions of each pair's LCBS
+PAIR_EXPANSIONS = 20_000
+
+
+@dataclass(frozen=True)
+class PairwiseBound:
+    """The bound in quantised units (objective order) and how it was reached."""
+
+    solo: tuple[int, ...]  #: ``sum_i c_i*``
+    bound: tuple[int, ...]  #: ``LB_M`` (``>=_theta solo``)
+    pairs_found: int  #: pairs whose solo paths conflict
+    pairs_solved: int  #: of those, proved optimal by LCBS
+    matched: int  #: ``|M|`` with ``Delta > 0``
+    infeasible: bool = False  #: a pair has no joint plan: neither has the problem
+
+
+def conflicting_pairs(paths: Sequence[Sequence[int]]) -> list[tuple[int, int]]:
+    """Pairs ``i < j`` whose paths (parking at their ends) conflict, earliest first.
+
+    Linear in the plan's size: cells and moves are hashed per time step.
+
+    >>> conflicting_pairs([(0, 1, 2), (2, 1, 0), (5,)])
+    [(0, 1)]
+    >>> conflicting_pairs([(0, 1), (1, 0)])  # a swap
+    [(0, 1)]
+    """
+    k = len(paths)
+    horizon = max((len(p) for p in paths), default=0)
+    seen: set[tuple[int, int]] = set()
+    out: list[tuple[int, int]] = []
+
+    def add(i: int, j: int) -> None:
+        pair = (min(i, j), max(i, j))
+        if pair not in seen:
+            seen.add(pair)
+            out.append(pair)
+
+    for t in range(horizon):
+        here: dict[int, int] = {}
+        moves: dict[tuple[int, int], int] = {}
+        for i in range(k):
+            p = paths[i]
+            v = p[t] if t < len(p) else p[-1]
+            j = here.get(v)
+            if j is not None:
+                add(j, i)
+            else:
+                here[v] = i
+            if t + 1 < len(p) and p[t + 1] != v:
+                u = p[t + 1]
+                back = moves.get((u, v))
+                if back is not None:
+                    add(back, i)
+                moves[(v, u)] = i
+    return out
+
+
+def pairwise_bound(
+    problem: MapfProblem,
+    env: LowLevelEnv,
+    tables: DistanceTables,
+    budget: Budget,
+    *,
+    max_pairs: int | None = None,
+    pair_expansions: int = PAIR_EXPANSIONS,
+) -> PairwiseBound:
+    """``LB_M`` under ``env``'s order (module doc), solving pairs while ``budget`` lasts.
+
+    Each pair's LCBS gets what is left of ``budget`` (at most ``pair_expansions``
+    low-level expansions), which is charged with them; this never raises.
+    """
+    starts, goals = problem.start_cells, problem.goal_cells
+    pk, cm = env.packing, problem.costs
+    ranks = env.order.ranks
+    solo_vec = [
+        pk.unpack(tables.packed(int(tables.row(g)[s]))) for s, g in zip(starts, goals, strict=True)
+    ]
+    n = cm.n
+    solo = tuple(sum(v[o] for v in solo_vec) for o in range(n))
+    paths = [tables.descend(s, g) for s, g in zip(starts, goals, strict=True)]
+    pairs = conflicting_pairs(paths)
+    deltas: list[tuple[tuple[int, ...], int, int, tuple[int, ...]]] = []
+    solved = 0
+    grid = problem.grid
+    for i, j in pairs[:max_pairs]:
+        left = None if budget.seconds is None else budget.seconds - budget.elapsed()
+        cap = pair_expansions
+        if budget.max_expansions is not None:
+            cap = min(cap, budget.max_expansions - budget.expansions)
+        if (left is not None and left <= 0) or cap <= 0:
+            break
+        sub = MapfProblem(
+            grid, cm, (problem.starts[i], problem.starts[j]), (problem.goals[i], problem.goals[j])
+        )
+        r = lcbs(sub, ranks, time_limit=left, max_expansions=cap)
+        budget.expansions += r.stats.low_level_expansions
+        if r.status is Status.INFEASIBLE:
+            return PairwiseBound(solo, solo, len(pairs), solved + 1, 0, infeasible=True)
+        if r.status is not Status.OPTIMAL or r.total is None:
+            continue
+        solved += 1
+        opt = cm.quantised(r.total)
+        d = tuple(opt[o] - solo_vec[i][o] - solo_vec[j][o] for o in range(n))
+        key = tuple(d[o] for o in ranks)
+        if key > (0,) * n:
+            deltas.append((key, i, j, d))
+    deltas.sort(reverse=True)
+    used: set[int] = set()
+    bound = list(solo)
+    matched = 0
+    for _, i, j, d in deltas:  # greedy: the largest increase first, each robot once
+        if i in used or j in used:
+            continue
+        used.update((i, j))
+        matched += 1
+        for o in range(n):
+            bound[o] += d[o]
+    return PairwiseBound(solo, tuple(bound), len(pairs), solved, matched)
