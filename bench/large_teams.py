@@ -97,8 +97,11 @@ def run_one(
         "lower_bound": list(res.lower_bound) if res.lower_bound is not None else None,
         "seconds": res.stats.seconds,
         "checkpoints": {},
-        # every improvement: the data of a gap-against-time figure
-        "trace": [[round(p.seconds, 3), list(p.total)] for p in trace],
+        # every improvement (and every rise of the bound): [seconds, total, lower bound,
+        # kind], the data of the gap-against-time figure (bench/large_teams_figure.py);
+        # kind ``first`` is LaCAM's plan (or prioritised planning's when LaCAM failed),
+        # ``prioritized`` the prioritised plan that replaced it, ``bound`` the pairwise bound
+        "trace": [[round(p.seconds, 3), list(p.total), list(p.lower_bound), p.kind] for p in trace],
     }
     for c in checkpoints:
         # the last checkpoint is the deadline: what the solve returned

@@ -73,12 +73,14 @@ class FirstPlan(str, Enum):
 class AnytimeConfig:
     neighbourhood: int = 8  #: robots released per LNS iteration (MAPF-LNS's default)
     first: FirstPlan = FirstPlan.LACAM
-    #: after a LaCAM plan, try prioritised planning in a third of the remaining budget and
+    #: after a LaCAM plan, try prioritised planning in a quarter of the remaining budget and
     #: start LNS from whichever total is lower
     polish: bool = True
     #: share of the remaining budget spent raising the bound by pairwise LCBS (0: off)
     pairwise_share: float = 0.2
     max_pairs: int | None = 256  #: conflicting pairs solved at most for the bound
+    #: LA* expansions one LNS iteration may spend before it is given up (``None``: any)
+    iteration_expansions: int | None = 100_000
     seed: int = 0  #: seeds priority restarts, neighbourhoods and replanning orders
     gamma: float = 0.1  #: ALNS reaction factor
     #: first-plan priorities: smallest packed optimum first (see :mod:`.prioritized`);
@@ -236,7 +238,7 @@ def anytime(
         alone = [
             SinglePath(tables.descend(starts[a], goals[a]), best_single[a], 0) for a in range(k)
         ]
-        share = _share(budget, 1 / 3)
+        share = _share(budget, 1 / 4)
         try:
             pp, pp_res, restarts = first_plan(env, starts, goals, priority, alone, rng, share)
             searches += k
@@ -283,9 +285,19 @@ def anytime(
                 res.remove(a)
             replan = sorted(hood)
             rng.shuffle(replan)
-            new, failed = plan_in_order(
-                env, starts, goals, replan, res, budget, cap=old, lower=best_single
-            )
+            step = _share(budget, 1.0)  # this iteration's budget, capped below
+            if cfg.iteration_expansions is not None:
+                cap = cfg.iteration_expansions
+                step.max_expansions = min(step.max_expansions or cap, cap)
+            try:
+                new, failed = plan_in_order(
+                    env, starts, goals, replan, res, step, cap=old, lower=best_single
+                )
+            except BudgetExceeded:  # too costly a neighbourhood: give it up
+                new, failed = {}, -1
+            finally:
+                budget.expansions += step.expansions
+            budget.check()
             searches += len(new) + (failed is not None)
             gain = 0
             if failed is None and sum(p.cost for p in new.values()) < old:

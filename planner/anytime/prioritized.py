@@ -31,7 +31,7 @@ from collections import deque
 from collections.abc import Sequence
 
 from planner.anytime.reservation import Reservation
-from planner.budget import Budget
+from planner.budget import Budget, BudgetExceeded
 from planner.lastar import LowLevelEnv, SinglePath, plan_single
 
 #: failures of one robot within one pass before the pass restarts with it first
@@ -58,7 +58,8 @@ def plan_in_order(
     """Plan ``order``'s robots one by one against ``res`` (which gains each new path).
 
     Returns the new paths and ``None``, or the paths so far and the first robot that found
-    no path (its predecessors stay fixed in ``res``; the caller releases them). With a
+    no path (its predecessors stay fixed in ``res``; the caller releases them); when
+    ``budget`` raises, ``res`` is restored first. With a
     ``cap`` (packed) and each robot's packed ``lower`` bound, it also stops at the first
     robot from which the new paths so far plus the bounds of the rest reach ``cap``: the
     neighbourhood can then no longer beat it (LNS's early rejection).
@@ -66,17 +67,22 @@ def plan_in_order(
     out: dict[int, SinglePath] = {}
     rest = sum(lower[a] for a in order) if cap is not None else 0
     spent = 0
-    for a in order:
-        if cap is not None:
-            if spent + rest >= cap:
+    try:
+        for a in order:
+            if cap is not None:
+                if spent + rest >= cap:
+                    return out, a
+                rest -= lower[a]
+            p = plan_single(env, starts[a], goals[a], res.constraints(goals[a]), budget=budget)
+            if p is None:
                 return out, a
-            rest -= lower[a]
-        p = plan_single(env, starts[a], goals[a], res.constraints(goals[a]), budget=budget)
-        if p is None:
-            return out, a
-        out[a] = p
-        spent += p.cost
-        res.add(a, p.cells)
+            out[a] = p
+            spent += p.cost
+            res.add(a, p.cells)
+    except BudgetExceeded:
+        for a in out:  # leave ``res`` as it was
+            res.remove(a)
+        raise
     return out, None
 
 
