@@ -17,12 +17,18 @@ sum-of-costs):
 2. A first plan by LaCAM with PIBT under the order (:mod:`.lacam`, Okumura 2022/2023):
    fast on hundreds of robots but greedy; when it fails (a plan past the ``horizon``, or no
    plan within its share of the budget, half of what is left) by prioritised planning
-   with LA* (:mod:`.prioritized`) instead (:attr:`AnytimeConfig.first`).
+   with LA* (:mod:`.prioritized`) instead (:attr:`AnytimeConfig.first`). After a LaCAM
+   plan, prioritised planning gets a quarter of what is left (``polish``): on moderately
+   dense teams it starts LNS from a far lower total (random-32-32-10, 200 robots: 6599 ->
+   4863 against a bound of 4379), on dense ones it fails and LaCAM's plan stays.
+2b. The bound is raised by pairwise LCBS optima over a matching (:mod:`.bound`) in a
+   ``pairwise_share`` of what is left; it stays certified.
 3. Repeat until the budget ends or the plan's total equals ``LB`` (then it is proved
    lexicographically optimal: status ``optimal``): destroy a neighbourhood
    (:mod:`.neighbourhood`, kind chosen by ALNS weights), replan its robots in a random order
    by *prioritised planning* with the others fixed as moving obstacles, and keep the new
-   paths only if the packed total strictly decreases (a lexicographic improvement).
+   paths only if the packed total strictly decreases (a lexicographic improvement). An
+   iteration that spends more than ``iteration_expansions`` LA* expansions is given up.
 
 Replanner: prioritised planning with LA*, MAPF-LNS's own default replanner. It is NOT LCBS:
 the public LCBS API (:func:`planner.lcbs.lcbs`) takes no fixed external paths, so a
