@@ -167,6 +167,7 @@ class DistanceTables:
         front = np.arange(n, dtype=np.int64) * size + np.asarray(goals, dtype=np.int64)
         dist[front] = 0
         move, nb = self._move, self._nb
+        pos = np.empty(n * size, dtype=np.int64)  # scratch for the de-duplication
         while front.size:
             base = front - front % size  # the goal's block of ``dist``
             cell = front % size
@@ -185,5 +186,11 @@ class DistanceTables:
                     tgt = tgt[better]
                     dist[tgt] = cand[better]  # one direction: targets are distinct
                     changed.append(tgt)
-            front = np.unique(np.concatenate(changed)) if changed else front[:0]
+            if not changed:
+                break
+            cat = np.concatenate(changed)
+            # distinct entries in linear time: keep each entry's last occurrence
+            where = np.arange(cat.size, dtype=np.int64)
+            pos[cat] = where
+            front = cat[pos[cat] == where]
         return dist.reshape(n, size)
