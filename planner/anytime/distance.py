@@ -79,6 +79,8 @@ class DistanceTables:
             self._shift.append(acc)
             acc += b
         self._shift.reverse()
+        #: ``value >> lead_shift`` is a value's leading tier (in either encoding)
+        self.lead_shift = self._shift[0] if self.vectorised else pk.bits * (pk.width - 1)
         self._rows: dict[int, Any] = {}  #: goal -> int64 row or list of ints
         if self.vectorised:
             self.unreachable: int = (1 << 62) - 1 + (1 << 62)  # int64 max

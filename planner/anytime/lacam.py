@@ -11,10 +11,14 @@ node (constraints ``who[d]`` must move to ``where[d]``).
 
 Lexicographic choices (the adaptation):
 
-* a robot ranks its candidate cells ``u`` (neighbours and its own cell) by the packed
-  one-step look-ahead ``c(v, u) + h_i(u)`` under ``theta``: the first candidate is the
-  first step of a lexicographically optimal path; ties go to cells nobody occupies, then
-  to a seeded random draw;
+* a robot ranks its candidate cells ``u`` (neighbours and its own cell) by the leading
+  tier of the packed one-step look-ahead ``c(v, u) + h_i(u)`` under ``theta``; ties go to
+  cells nobody occupies, then to a seeded random draw, then to the full packed
+  look-ahead. The lower tiers do not steer PIBT: ranking by the full look-ahead makes the
+  choices deterministic and PIBT oscillates (measured on random-32-32-10 with 3
+  objectives, one seed, loaded machine: 200 robots 61934 time steps in 8.1 s against
+  6390 in 0.09 s; 400 robots 25296 against 18740). The lower tiers are LNS's to improve
+  (its replanner is LA*, exactly lexicographic);
 * priorities are PIBT's (grow by one per step away from the goal, drop to the fractional
   part on arrival); the fractional tie-break ``eps_i`` ranks robots by their packed
   optimum ``h_i(s_i)``: the robot with the lexicographically costlier trip goes first.
@@ -111,6 +115,7 @@ def lacam(
     step_wait = [tables.encode_wait(v) for v in range(grid.size)]
     nbrs = grid.neighbors
     goal_t = tuple(goals)
+    lead = tables.lead_shift
     # eps_i: the lexicographically costlier trip first (ties by index)
     opt = [int(h[i][starts[i]]) for i in range(k)]
     rank = sorted(range(k), key=lambda i: (opt[i], -i))
@@ -134,13 +139,15 @@ def lacam(
         """PIBT for robot i: reserve its next cell, pushing lower robots by inheritance."""
         v = Q_from[i]
         hi = h[i]
-        cand = [(step_wait[v] + int(hi[v]), occ_now[v] not in (NIL, i), rng.random(), v)]
+        q = step_wait[v] + int(hi[v])
+        cand = [(q >> lead, occ_now[v] not in (NIL, i), rng.random(), q, v)]
         for u in nbrs[v]:
             d = int(hi[u])
             if d < inf:
-                cand.append((step_move[u] + d, occ_now[u] != NIL, rng.random(), u))
+                q = step_move[u] + d
+                cand.append((q >> lead, occ_now[u] != NIL, rng.random(), q, u))
         cand.sort()
-        for _, _, _, u in cand:
+        for *_, u in cand:
             if occ_nxt[u] != NIL:  # vertex conflict
                 continue
             j = occ_now[u]
