@@ -18,7 +18,7 @@ sum-of-costs):
    fast on hundreds of robots but greedy; when it fails (a plan past the ``horizon``, or no
    plan within its share of the budget, half of what is left) by prioritised planning
    with LA* (:mod:`.prioritized`) instead (:attr:`AnytimeConfig.first`). After a LaCAM
-   plan, prioritised planning gets a quarter of what is left (``polish``): on moderately
+   plan, prioritised planning gets an eighth of what is left (``polish_share``): on moderately
    dense teams it starts LNS from a far lower total (random-32-32-10, 200 robots: 6599 ->
    4863 against a bound of 4379), on dense ones it fails and LaCAM's plan stays.
 2b. The bound is raised by pairwise LCBS optima over a matching (:mod:`.bound`) in a
@@ -79,11 +79,12 @@ class FirstPlan(str, Enum):
 class AnytimeConfig:
     neighbourhood: int = 8  #: robots released per LNS iteration (MAPF-LNS's default)
     first: FirstPlan = FirstPlan.LACAM
-    #: after a LaCAM plan, try prioritised planning in a quarter of the remaining budget and
-    #: start LNS from whichever total is lower
-    polish: bool = True
+    #: after a LaCAM plan, try prioritised planning in this share of the remaining budget
+    #: and start LNS from whichever total is lower (0: off). An eighth: at 200 robots on
+    #: random-32-32-10 it needed about 1.6 s of a 60 s budget; at 400 it fails in any share
+    polish_share: float = 1 / 8
     #: share of the remaining budget spent raising the bound by pairwise LCBS (0: off)
-    pairwise_share: float = 0.2
+    pairwise_share: float = 0.1
     max_pairs: int | None = 256  #: conflicting pairs solved at most for the bound
     #: LA* expansions one LNS iteration may spend before it is given up (``None``: any)
     iteration_expansions: int | None = 100_000
@@ -236,7 +237,7 @@ def anytime(
     cur: dict[int, SinglePath] = dict(paths)
     total = sum(p.cost for p in cur.values())
     report(0, "first", total)
-    if method is FirstPlan.LACAM and cfg.polish and horizon is None and k > 1:
+    if method is FirstPlan.LACAM and cfg.polish_share > 0 and horizon is None and k > 1:
         # PIBT is greedy: prioritised planning, when it succeeds in its share of the
         # budget, usually starts LNS from a much lower total (kept only if lower)
         sign = 1 if cfg.shortest_first else -1
@@ -244,7 +245,7 @@ def anytime(
         alone = [
             SinglePath(tables.descend(starts[a], goals[a]), best_single[a], 0) for a in range(k)
         ]
-        share = _share(budget, 1 / 4)
+        share = _share(budget, cfg.polish_share)
         try:
             pp, pp_res, restarts = first_plan(env, starts, goals, priority, alone, rng, share)
             searches += k
