@@ -5,7 +5,9 @@ Checks: every path starts at its start and ends at its goal; every step is a wai
 4-connected move onto a free, in-bounds cell; no two robots share a cell at a time
 (vertex), swap along an edge (swap), or meet a robot that has already parked at its goal
 (stay-at-goal); and, when given, the claimed per-robot cost vectors equal the costs
-recomputed from the layers under the cost convention of :mod:`planner.costs`.
+recomputed from the layers under the cost convention of :mod:`planner.costs`. The conflict
+checks are linear in the robots per time step (cells and moves are hashed), so plans of
+hundreds of robots validate in well under a second.
 
 Cost arithmetic: the planners' one, quantised in one place. Each action cost is read from
 the layer and rounded to the quantum by :func:`planner.costs.quantise` (a no-op on integer

@@ -28,7 +28,8 @@ sum-of-costs):
    (:mod:`.neighbourhood`, kind chosen by ALNS weights), replan its robots in a random order
    by *prioritised planning* with the others fixed as moving obstacles, and keep the new
    paths only if the packed total strictly decreases (a lexicographic improvement). An
-   iteration that spends more than ``iteration_expansions`` LA* expansions is given up.
+   iteration that spends more than ``iteration_expansions`` LA* expansions per free cell
+   is given up.
 
 Replanner: prioritised planning with LA*, MAPF-LNS's own default replanner. It is NOT LCBS:
 the public LCBS API (:func:`planner.lcbs.lcbs`) takes no fixed external paths, so a
@@ -86,8 +87,10 @@ class AnytimeConfig:
     #: share of the remaining budget spent raising the bound by pairwise LCBS (0: off)
     pairwise_share: float = 0.1
     max_pairs: int | None = 256  #: conflicting pairs solved at most for the bound
-    #: LA* expansions one LNS iteration may spend before it is given up (``None``: any)
-    iteration_expansions: int | None = 100_000
+    #: LA* expansions one LNS iteration may spend before it is given up, per free cell of
+    #: the map (at least 100 000; ``None``: any). A fixed 100 000 gave up every iteration on
+    #: warehouse-20-40-10-2-2 (38 756 free cells, 300 robots: no improvement in 60 s)
+    iteration_expansions: int | None = 100
     seed: int = 0  #: seeds priority restarts, neighbourhoods and replanning orders
     gamma: float = 0.1  #: ALNS reaction factor
     #: first-plan priorities: smallest packed optimum first (see :mod:`.prioritized`);
@@ -294,7 +297,7 @@ def anytime(
             rng.shuffle(replan)
             step = _share(budget, 1.0)  # this iteration's budget, capped below
             if cfg.iteration_expansions is not None:
-                cap = cfg.iteration_expansions
+                cap = max(100_000, cfg.iteration_expansions * problem.grid.free_cells)
                 step.max_expansions = min(step.max_expansions or cap, cap)
             try:
                 new, failed = plan_in_order(
