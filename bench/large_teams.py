@@ -112,6 +112,7 @@ def run_one(
             if p is None
             else {
                 "total": list(p.total),
+                "lower_bound": list(p.lower_bound),  # the bound by then (it may rise)
                 "gap": list(p.gap),
                 "lead_gap_pct": 100.0 * p.gap[lead] / p.lower_bound[lead]
                 if p.lower_bound[lead]
@@ -126,15 +127,17 @@ def table(rows: list[dict], checkpoints: list[float]) -> str:
     heads += [f"lead total / bound (gap %) @{c:g}s" for c in checkpoints]
     out = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for r in rows:
-        lb = r["lower_bound"][0] if r["lower_bound"] else None
+        lead = [r["objectives"].index(n) for n in r["order"]][0]
         first = "-" if r["first_plan_s"] is None else f"{r['first_plan_s']:.2f}"
         cells = [r["map"], r["scenario"], str(r["k"]), str(len(r["objectives"])), first]
         cells.append(r["status"] + ("" if r["valid"] or r["status"] == "timeout" else " INVALID"))
         for c in checkpoints:
             p = r["checkpoints"][f"{c:g}"]
-            cells.append(
-                "no plan" if p is None else f"{p['total'][0]} / {lb} ({p['lead_gap_pct']:.1f} %)"
-            )
+            if p is None:
+                cells.append("no plan")
+                continue
+            lb = p.get("lower_bound", r["lower_bound"])[lead]
+            cells.append(f"{p['total'][lead]} / {lb} ({p['lead_gap_pct']:.1f} %)")
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out)
 

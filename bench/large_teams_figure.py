@@ -43,14 +43,19 @@ def draw(rows: list[dict], out: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 5))
-    for row in rows:
+    cmap = plt.get_cmap("tab20")
+    colours = [cmap(i) for i in range(20)]
+    for n, row in enumerate(rows):
         xs, ys = curve(row)
         if xs:
-            ax.step(xs, ys, where="post", label=label(row))
-            ax.plot(xs[:1], ys[:1], "o", color=ax.lines[-1].get_color(), ms=4)
+            c = colours[n % len(colours)]
+            ls = "-" if len(row["objectives"]) == 1 else "--"
+            ax.step(xs, ys, where="post", label=label(row), color=c, ls=ls)
+            ax.plot(xs[:1], ys[:1], "o", color=c, ms=4)
     ax.axhline(5.0, color="grey", ls=":", lw=1)
     ax.set_xscale("log")
     ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylim(bottom=0)
     ax.set_xlabel("seconds since the solve started (dot: first valid plan)")
     ax.set_ylabel("leading-objective gap to the certified bound (%)")
     ax.set_title("anytime (LaCAM first plan + LNS), loaded 2-core machine")
