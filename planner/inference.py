@@ -45,7 +45,7 @@ from planner.costs import CostModel
 from planner.domain import Domain
 from planner.errors import InvalidProblem
 from planner.grid import XY
-from planner.observation import bayes_update, decided, shannon_entropy, team_likelihood
+from planner.observation import bayes_update, shannon_entropy, stage1_done, team_likelihood
 from planner.result import Status
 from planner.world import Limits, observations_at, pad_paths, plan_moves, slip_step
 
@@ -164,7 +164,7 @@ def run_inference(
     reread: set[int] = set()  #: noisy: targeted again with its team already in place
 
     def finished() -> bool:
-        return decided(belief, lim.delta) if noisy else entropy(belief) == 0
+        return stage1_done(belief, lim.delta, noisy)
 
     def sense(t: int) -> bool:
         nonlocal belief, occupied

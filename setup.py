@@ -1,0 +1,25 @@
+"""The compiled kernels (planner/_kernel/: LA*, occupancy counts).
+
+Everything else about the package is in pyproject.toml. The extensions are optional: an
+install without a C compiler still succeeds and runs the pure-Python code
+(``planner/_kernel/__init__.py`` says which one runs).
+"""
+
+from setuptools import Extension, setup
+
+setup(
+    ext_modules=[
+        Extension(
+            "planner._kernel._lastar",
+            sources=["planner/_kernel/_lastar.c"],
+            extra_compile_args=["-O2"],
+            optional=True,
+        ),
+        Extension(
+            "planner._kernel._counts",
+            sources=["planner/_kernel/_counts.c"],
+            extra_compile_args=["-O2"],
+            optional=True,
+        ),
+    ]
+)
