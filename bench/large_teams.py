@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
 import sys
 from pathlib import Path
@@ -33,9 +34,9 @@ from planner.instances import largest_component
 from planner.movingai import load_map, load_scen
 
 ROOT = Path(__file__).resolve().parents[1]
-#: ``../shared`` beside the checkout (a worktree under ``wt/`` looks one level further up)
-_CANDIDATES = [base / "shared" / "data" / "movingai" for base in (ROOT.parent, ROOT.parent.parent)]
-DATA = next((d for d in _CANDIDATES if d.is_dir()), _CANDIDATES[0])
+#: ``../shared`` beside the checkout; ``MRCUSSP_SHARED`` overrides it (as in lcbs_movingai)
+SHARED = Path(os.environ.get("MRCUSSP_SHARED", ROOT.parent / "shared"))
+DATA = SHARED / "data" / "movingai"
 MAPS = ("random-32-32-10", "warehouse-20-40-10-2-2", "room-32-32-4", "den312d")
 
 
@@ -96,8 +97,11 @@ def run_one(
         "lower_bound": list(res.lower_bound) if res.lower_bound is not None else None,
         "seconds": res.stats.seconds,
         "checkpoints": {},
-        # every improvement: the data of a gap-against-time figure
-        "trace": [[round(p.seconds, 3), list(p.total)] for p in trace],
+        # every improvement (and every rise of the bound): [seconds, total, lower bound,
+        # kind], the data of the gap-against-time figure (bench/large_teams_figure.py);
+        # kind ``first`` is LaCAM's plan (or prioritised planning's when LaCAM failed),
+        # ``prioritized`` the prioritised plan that replaced it, ``bound`` the pairwise bound
+        "trace": [[round(p.seconds, 3), list(p.total), list(p.lower_bound), p.kind] for p in trace],
     }
     for c in checkpoints:
         # the last checkpoint is the deadline: what the solve returned
@@ -108,6 +112,7 @@ def run_one(
             if p is None
             else {
                 "total": list(p.total),
+                "lower_bound": list(p.lower_bound),  # the bound by then (it may rise)
                 "gap": list(p.gap),
                 "lead_gap_pct": 100.0 * p.gap[lead] / p.lower_bound[lead]
                 if p.lower_bound[lead]
@@ -122,15 +127,17 @@ def table(rows: list[dict], checkpoints: list[float]) -> str:
     heads += [f"lead total / bound (gap %) @{c:g}s" for c in checkpoints]
     out = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for r in rows:
-        lb = r["lower_bound"][0] if r["lower_bound"] else None
+        lead = [r["objectives"].index(n) for n in r["order"]][0]
         first = "-" if r["first_plan_s"] is None else f"{r['first_plan_s']:.2f}"
         cells = [r["map"], r["scenario"], str(r["k"]), str(len(r["objectives"])), first]
         cells.append(r["status"] + ("" if r["valid"] or r["status"] == "timeout" else " INVALID"))
         for c in checkpoints:
             p = r["checkpoints"][f"{c:g}"]
-            cells.append(
-                "no plan" if p is None else f"{p['total'][0]} / {lb} ({p['lead_gap_pct']:.1f} %)"
-            )
+            if p is None:
+                cells.append("no plan")
+                continue
+            lb = p.get("lower_bound", r["lower_bound"])[lead]
+            cells.append(f"{p['total'][lead]} / {lb} ({p['lead_gap_pct']:.1f} %)")
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out)
 
