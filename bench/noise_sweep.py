@@ -164,6 +164,8 @@ def plot(rows: list[dict[str, Any]], out: Path) -> None:
     import matplotlib.pyplot as plt
 
     keys = sorted({(r["domain"], r["robots"]) for r in rows})
+    # one colour per policy in every panel (a panel may lack a policy, e.g. ARVI at 35)
+    colour = {p: f"C{i}" for i, p in enumerate(sorted({r["stage1"] for r in rows}))}
     fig, axes = plt.subplots(2, len(keys), figsize=(3.2 * len(keys), 5.4), squeeze=False)
     for col, (dom, n) in enumerate(keys):
         for policy in sorted({r["stage1"] for r in rows}):
@@ -175,11 +177,12 @@ def plot(rows: list[dict[str, Any]], out: Path) -> None:
             if not pts:
                 continue
             acc = [a for a, _ in pts]
+            c = colour[policy]
             axes[0][col].plot(
-                acc, [100 * r["misinference_rate"] for _, r in pts], "o-", label=policy
+                acc, [100 * r["misinference_rate"] for _, r in pts], "o-", label=policy, color=c
             )
             axes[1][col].plot(
-                acc, [r["mean_steps_to_decision"] for _, r in pts], "o-", label=policy
+                acc, [r["mean_steps_to_decision"] for _, r in pts], "o-", label=policy, color=c
             )
         axes[0][col].set_title(f"{dom}, {n} robots", fontsize=9)
         axes[0][col].set_ylim(-2, 102)
