@@ -5,7 +5,7 @@
 #
 #   docker build -f docker/Dockerfile -t mrcussp:local .
 #
-# docker/compose.yaml builds it that way; README.md "Containers" documents ports and
+# docker/compose.yaml builds it that way (the service is the zenoh hub there); README.md "Containers" documents ports and
 # environment. tests/test_docker.py checks this file statically and runs its commands.
 
 # --- builder: the project's wheel and the wheels of everything the [service] extra needs
@@ -33,15 +33,18 @@ RUN --mount=type=bind,from=builder,source=/wheels,target=/wheels \
     pip install --no-index --find-links /wheels "mrcussp[service]"
 RUN groupadd --gid 10001 mrcussp \
     && useradd --create-home --uid 10001 --gid 10001 mrcussp \
-    && mkdir -p /data \
-    && chown mrcussp:mrcussp /data
-# the service binds every interface of the container; missions persist under /data
+    && mkdir -p /data /credentials \
+    && chown mrcussp:mrcussp /data /credentials \
+    && chmod 0700 /credentials
+# the service binds every interface of the container; missions persist under /data (a
+# named volume mounted there, or at /credentials, starts with this owner and mode)
 ENV MRCUSSP_HOST=0.0.0.0 \
     MRCUSSP_PORT=8000 \
     MRCUSSP_MISSIONS_DB=/data/missions.sqlite3
 USER 10001:10001
 WORKDIR /home/mrcussp
-EXPOSE 8000
+# HTTP, and the zenoh hub when MRCUSSP_ZENOH_LISTEN names tcp/0.0.0.0:7447 (compose)
+EXPOSE 8000 7447
 # no curl in the slim image: the healthcheck is Python's urllib (fails on any non-2xx)
 HEALTHCHECK --interval=10s --timeout=5s --start-period=60s --retries=3 \
     CMD ["python", "-c", "import os, urllib.request as u; u.urlopen('http://127.0.0.1:%s/healthz' % os.environ.get('MRCUSSP_PORT', '8000'), timeout=4)"]

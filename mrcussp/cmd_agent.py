@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -100,7 +101,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     _option(
         p,
         "--credentials",
-        "the robot's hub login: a JSON file as POST /missions gives it per robot",
+        "the robot's hub login: a JSON file as POST /missions gives it per robot"
+        " (waited for up to --connect-timeout seconds)",
         type=Path,
     )
     _option(p, "--tls-ca", "mutual TLS: the CA certificate (PEM; with a tls/ endpoint)")
@@ -123,15 +125,22 @@ def _endpoint(text: str) -> str:
     return text
 
 
-def _credential(path: Path | None, mission: str, robot: str) -> Any:
+def _credential(path: Path | None, mission: str, robot: str, wait: float = 0.0) -> Any:
+    """The login in ``path``; a file not there yet is waited for up to ``wait`` seconds (in
+    containers the service writes it at start-up: ``MRCUSSP_STARTUP_CREDENTIALS_DIR``)."""
     from pydantic import ValidationError
 
     from schemas.missions import ZenohCredential
 
     if path is None:
         return None
+    deadline = time.monotonic() + wait
+    while not path.exists() and time.monotonic() < deadline:
+        time.sleep(0.25)
     try:
         cred = ZenohCredential.model_validate_json(path.read_bytes())
+    except OSError as exc:
+        raise UsageError(f"--credentials {path}: {exc.strerror or exc}") from None
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"]) or "document"
@@ -164,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
     from robot_agent.world import World
 
     connect = _endpoint(args.connect)
-    credential = _credential(args.credentials, args.mission, args.id)
+    credential = _credential(args.credentials, args.mission, args.id, args.connect_timeout)
     tls = _tls(args)
     if tls is not None and not connect.startswith("tls/"):
         raise UsageError(f"--tls-* needs a tls/HOST:PORT endpoint, got {connect!r}")

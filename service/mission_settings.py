@@ -7,7 +7,10 @@ Start-up order: the store is checked and its unfinished missions built, the hub 
 admitting their robots, then the controllers resume. ``startup_mission`` is created once
 the hub is up, unless a mission with its id is already in the store (a restarted service
 resumes that one instead); a startup mission the manager rejects stops the start-up with
-the reason.
+the reason. With ``startup_credentials_dir`` the startup mission's robots' hub logins are
+written there, one folder per robot (``<dir>/<robot>/credentials.json``, folder 0700, file
+0600), for agents that cannot ask ``POST /missions`` (``docker/compose.yaml`` mounts each
+robot's folder into that robot's container only).
 
 The knobs of this part (:class:`MissionSettings`) are read from ``MRCUSSP_*`` environment
 variables like :class:`service.settings.Settings`.
@@ -26,7 +29,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from schemas.missions import ZenohTls
 from service.pool import SolverPool
-from service.settings import Settings
+from service.settings import Settings, private_dir
 
 if TYPE_CHECKING:
     from service.missions import MissionManager
@@ -56,6 +59,9 @@ class MissionSettings(BaseSettings):
     #: the service's login on an external router (with ``MRCUSSP_ZENOH_CONNECT``)
     zenoh_user: str = ""
     zenoh_password: str = ""
+    #: folder for the startup mission's robot logins, ``<dir>/<robot>/credentials.json``
+    #: (rewritten at each start while the mission is unfinished; "" : not written)
+    startup_credentials_dir: str = ""
     #: cap on unfinished missions in total (per token: ``MRCUSSP_MAX_MISSIONS_PER_TOKEN``
     #: of :class:`service.settings.Settings`)
     max_missions: int = Field(default=64, ge=1, le=10_000)
@@ -169,6 +175,8 @@ async def open_missions(app: FastAPI, settings: Settings, pool: SolverPool) -> N
     try:
         mgr.launch_all()
         await _create_startup_mission(mgr, settings)
+        if ms.startup_credentials_dir and settings.startup_mission is not None:
+            await _write_startup_credentials(mgr, settings, ms.startup_credentials_dir)
     except Exception:
         await mgr.close()
         await hub.close()
@@ -192,6 +200,27 @@ async def _create_startup_mission(mgr: MissionManager, settings: Settings) -> No
         log.error(msg)
         raise RuntimeError(msg) from None
     log.info("startup mission created", extra={"mission": req.id, "domain": req.domain})
+
+
+async def _write_startup_credentials(mgr: MissionManager, settings: Settings, folder: str) -> None:
+    """Each robot's login of the startup mission to ``<folder>/<robot>/credentials.json``
+    (written whole: a reader never sees a partial file)."""
+    req = settings.startup_mission
+    assert req is not None and req.id is not None
+    m = await mgr.get(req.id)
+    if m is None or m.finished or mgr.keyring is None:
+        why = "the hub does not authenticate" if mgr.keyring is None else "mission finished"
+        log.warning("startup credentials not written", extra={"mission": req.id, "why": why})
+        return
+    for robot in m.st.robots:
+        cred = mgr.keyring.credential(m.id, robot)
+        where = private_dir(os.path.join(folder, robot))
+        tmp = where / "credentials.json.tmp"
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(cred.model_dump_json())
+        os.replace(tmp, where / "credentials.json")
+    log.info("startup credentials written", extra={"mission": m.id, "robots": len(m.st.robots)})
 
 
 async def close_missions(app: FastAPI) -> None:

@@ -5,18 +5,21 @@ Docker does not run on our machines, so:
 1. ``docker/Dockerfile``, ``.dockerignore`` and ``docker/compose.yaml`` are parsed, and every
    image, command, port and environment variable they name is checked against the project
    (the CLI's parser, the service's ``Settings``, the agent's ``MRCUSSP_AGENT_*`` variables,
-   the app's routes, ``pyproject.toml``, the README's "Containers" section).
+   the app's routes, ``pyproject.toml``, the README's "Containers" section). No service
+   may run a zenoh router of its own: the service is the hub, with user-password logins
+   and access control, and each agent reads its robot's login from its own folder of the
+   ``credentials`` volume.
 2. The very commands the containers run (the image's ENTRYPOINT with each compose
    ``command``, the environment of the image and of compose) run as local processes on
-   loopback, with hosts rewritten to 127.0.0.1 and free ports, and ``mrcussp router`` in
-   place of the eclipse/zenoh image's ``zenohd`` (same flags). The mission the service
-   creates at start-up must complete with the belief collapsed; then every process is
-   stopped and must exit, leaving no router or session behind.
+   loopback, with hosts rewritten to 127.0.0.1, free ports, and each volume a folder
+   (a robot's ``subpath`` its own folder). The mission the service creates at start-up
+   must complete with the belief collapsed, its agents logged in with the files the
+   service wrote, while a session with no login, or a wrong one, is refused at the hub;
+   then every process is stopped and must exit, leaving no session behind.
 """
 
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import os
 import re
@@ -38,6 +41,7 @@ import yaml
 from mrcussp import cli
 from mrcussp.cmd_agent import ENV_VARS as AGENT_ENV
 from robot_agent.launch import Fleet, free_port
+from service.mission_settings import MissionSettings
 from service.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,7 +49,9 @@ DOCKERFILE = ROOT / "docker" / "Dockerfile"
 COMPOSE = ROOT / "docker" / "compose.yaml"
 DOCKERIGNORE = ROOT / ".dockerignore"
 
-SETTINGS_ENV = {f"MRCUSSP_{name.upper()}" for name in Settings.model_fields}
+SETTINGS_ENV = {
+    f"MRCUSSP_{name.upper()}" for name in (*Settings.model_fields, *MissionSettings.model_fields)
+}
 #: variables of Python and pip themselves that the image may set
 TOOL_ENV = {
     "PYTHONDONTWRITEBYTECODE",
@@ -53,9 +59,8 @@ TOOL_ENV = {
     "PIP_NO_CACHE_DIR",
     "PIP_DISABLE_PIP_VERSION_CHECK",
 }
-ZENOH_IMAGE = re.compile(r"^eclipse/zenoh:(\d+)\.(\d+)\.(\d+)$")
-#: the zenohd flags the router service may use: documented by zenohd, known to mrcussp router
-ZENOHD_FLAGS = {"-l", "--listen", "-e", "--connect", "--no-multicast-scouting", "--rest-http-port"}
+#: what names a zenoh router of its own (the official image, or ``mrcussp router``)
+ZENOH_IMAGE = re.compile(r"(^|/)zenoh(d)?(:|$)")
 ENDPOINT = re.compile(r"^tcp/(?P<host>[^:/]+|\[[^\]]+\]):(?P<port>\d+)$")
 
 
@@ -269,10 +274,28 @@ def command(svc: dict[str, Any], instrs: list[Instruction]) -> list[str]:
     return [*entry, *cmd]
 
 
-def router_service(svcs: dict[str, dict[str, Any]]) -> tuple[str, dict[str, Any]]:
-    routers = [(n, s) for n, s in svcs.items() if "build" not in s]
-    assert len(routers) == 1, "exactly one service runs the zenoh router image"
-    return routers[0]
+def hub_endpoint(svc: dict[str, Any], instrs: list[Instruction]) -> str:
+    """The zenoh endpoint the ``serve`` service listens on as the hub (it must be one)."""
+    env = {**image_env(instrs), **environment(svc)}
+    assert "MRCUSSP_ZENOH_CONNECT" not in env, "the service is the hub, not a router's client"
+    listen = env.get("MRCUSSP_ZENOH_LISTEN", Settings.model_fields["zenoh_listen"].default)
+    assert listen, "the service must listen as the zenoh hub"
+    return listen
+
+
+def volume_mounts(svc: dict[str, Any]) -> list[dict[str, Any]]:
+    """Every volume of ``svc`` in the long syntax (short ``name:/target[:ro]`` converted)."""
+    out = []
+    for v in svc.get("volumes") or []:
+        if isinstance(v, str):
+            parts = v.split(":")
+            out.append(
+                {"type": "volume", "source": parts[0], "target": parts[1],
+                 "read_only": parts[2:] == ["ro"]}
+            )  # fmt: skip
+        else:
+            out.append(v)
+    return out
 
 
 def agents(svcs: dict[str, dict[str, Any]], instrs: list[Instruction]) -> dict[str, list[str]]:
@@ -369,8 +392,12 @@ def test_the_build_context_holds_what_the_wheel_is_built_from():
         assert excluded(rel, rules), rel
 
 
-def test_images_are_the_dockerfile_or_the_official_zenoh_router():
+def test_every_service_is_the_image_and_none_runs_a_router_of_its_own():
     svcs = services()
+    instrs = dockerfile()
+    assert set(built(svcs)) == set(svcs), (
+        f"not built from the Dockerfile: {set(svcs) - set(built(svcs))}"
+    )
     tags = set()
     for name, svc in built(svcs).items():
         b = svc["build"]
@@ -378,11 +405,18 @@ def test_images_are_the_dockerfile_or_the_official_zenoh_router():
         assert (ROOT / b["dockerfile"]).resolve() == DOCKERFILE, name
         tags.add(svc.get("image"))
     assert len(tags) == 1, f"every built service names one image, got {tags}"
-    _, router = router_service(svcs)
-    m = ZENOH_IMAGE.match(router["image"])
-    assert m, f"{router['image']}: the official eclipse/zenoh image, with a version tag"
-    python_zenoh = importlib.metadata.version("eclipse-zenoh")
-    assert m.group(1) == python_zenoh.split(".")[0], (router["image"], python_zenoh)
+    for name, svc in svcs.items():
+        # a plain zenoh router knows none of the service's logins: anyone on the compose
+        # network could join it and talk to the robots
+        assert not ZENOH_IMAGE.search(str(svc.get("image", ""))), f"{name}: a zenoh router"
+        assert command(svc, instrs)[1] != "router", f"{name}: an unauthenticated router"
+    _, service = serving(svcs, instrs)
+    hub_endpoint(service, instrs)
+    ms = MissionSettings.model_fields
+    auth = environment(service).get("MRCUSSP_ZENOH_AUTH", ms["zenoh_auth"].default)
+    assert auth == "usrpwd", "the hub authenticates every robot"
+    for name in agents(svcs, instrs):
+        assert environment(svcs[name]).get("MRCUSSP_AGENT_CREDENTIALS"), f"{name}: no login"
 
 
 def test_every_command_is_a_mrcussp_command_line(clean_env):
@@ -397,11 +431,6 @@ def test_every_command_is_a_mrcussp_command_line(clean_env):
                 mp.setenv(k, v)
             args = cli.build_parser().parse_args(argv[1:])  # exits 2 on a bad line
         assert args.command == argv[1]
-    rname, router = router_service(svcs)
-    flags = {a.split("=")[0] for a in router["command"] if a.startswith("-")}
-    assert flags <= ZENOHD_FLAGS, flags - ZENOHD_FLAGS
-    args = cli.build_parser().parse_args(["router", *router["command"]])
-    assert args.listen and args.rest_http_port == "none"
 
 
 def test_every_environment_variable_is_a_setting_or_an_agent_option(clean_env):
@@ -419,34 +448,95 @@ def test_every_environment_variable_is_a_setting_or_an_agent_option(clean_env):
                 for k, v in {**image_env(instrs), **env}.items():
                     mp.setenv(k, v)
                 Settings()  # every value valid (the startup mission's JSON too)
-    _, router = router_service(svcs)
-    assert set(environment(router)) <= {"RUST_LOG"}
+                MissionSettings()
 
 
 def test_ports_and_endpoints_agree(clean_env):
     instrs = dockerfile()
     svcs = services()
-    rname, router = router_service(svcs)
-    listen = [
-        router["command"][k + 1] for k, a in enumerate(router["command"]) if a in ("-l", "--listen")
-    ]
-    assert len(listen) == 1
-    _, zport = endpoint_port(listen[0])
-    assert [(h, t) for h, _, t in ports(router)] == [("127.0.0.1", zport)]
     sname, service = serving(svcs, instrs)
+    zhost, zport = endpoint_port(hub_endpoint(service, instrs))
+    assert zhost == "0.0.0.0", "the hub listens on the compose network (published on loopback)"
     env = {**image_env(instrs), **environment(service)}
     http = int(env["MRCUSSP_PORT"])
     assert http == Settings.model_fields["port"].default
-    assert [(h, t) for h, _, t in ports(service)] == [("127.0.0.1", http)]
-    assert one(instrs, "EXPOSE").args.split() == [str(http)]
-    assert env["MRCUSSP_HOST"] == "0.0.0.0", "inside its container the service binds every address"
-    # the service and every agent reach the router by its service name
-    assert env["MRCUSSP_ZENOH_CONNECT"] == f"tcp/{rname}:{zport}"
+    assert sorted((h, t) for h, _, t in ports(service)) == sorted(
+        [("127.0.0.1", http), ("127.0.0.1", zport)]
+    ), "published on the host's loopback only"
     for name in agents(svcs, instrs):
-        assert environment(svcs[name])["MRCUSSP_AGENT_CONNECT"] == f"tcp/{rname}:{zport}"
+        assert not ports(svcs[name]), name
+    assert one(instrs, "EXPOSE").args.split() == [str(http), str(zport)]
+    assert env["MRCUSSP_HOST"] == "0.0.0.0", "inside its container the service binds every address"
+    # every agent reaches the hub by the service's name
+    for name in agents(svcs, instrs):
+        assert environment(svcs[name])["MRCUSSP_AGENT_CONNECT"] == f"tcp/{sname}:{zport}"
     # the healthcheck asks the port the service listens on
     code = healthcheck_argv(instrs)[-1]
     assert f"os.environ.get('MRCUSSP_PORT', '{http}')" in code
+
+
+def test_each_robot_reads_only_its_own_login_and_the_tokens_are_a_secret(clean_env):
+    instrs = dockerfile()
+    doc, _ = load_compose()
+    svcs = doc["services"]
+    sname, service = serving(svcs, instrs)
+    folder = environment(service)["MRCUSSP_STARTUP_CREDENTIALS_DIR"]
+    mounted = [v for v in volume_mounts(service) if v["target"] == folder]
+    assert len(mounted) == 1 and mounted[0]["type"] == "volume", "a named volume"
+    creds = mounted[0]["source"]
+    assert creds in doc["volumes"]
+    for name, argv in agents(svcs, instrs).items():
+        with pytest.MonkeyPatch.context() as mp:
+            for k, v in environment(svcs[name]).items():
+                mp.setenv(k, v)
+            args = cli.build_parser().parse_args(argv[1:])
+        path = Path(args.credentials)
+        mine = [v for v in volume_mounts(svcs[name]) if v["source"] == creds]
+        # the service writes <folder>/<robot>/credentials.json; the robot mounts <robot> only
+        assert len(mine) == 1, name
+        assert mine[0].get("volume", {}).get("subpath") == args.id, f"{name}: the whole volume"
+        assert mine[0]["target"] == str(path.parent) and path.name == "credentials.json"
+        assert mine[0].get("read_only") is True, name
+        assert not svcs[name].get("secrets"), f"{name} needs no HTTP token"
+    for name, svc in svcs.items():  # no other service sees the logins
+        if name != sname and name not in agents(svcs, instrs):
+            assert all(v["source"] != creds for v in volume_mounts(svc)), name
+    # the image creates the mount point for its user, private (a new volume copies it)
+    run = " ".join(i.args for i in final_stage(instrs) if i.name == "RUN")
+    assert folder in run and f"chmod 0700 {folder}" in run
+    # the operator's token: a compose secret, the service's tokens file
+    (secret,) = service["secrets"]
+    assert environment(service)["MRCUSSP_TOKENS_FILE"] == f"/run/secrets/{secret}"
+    assert set(doc["secrets"][secret]) == {"environment"}, "from the host's environment"
+
+
+def test_an_agent_waits_for_its_login_file_then_reads_it(tmp_path):
+    """The service writes the logins at start-up: an agent started first waits for its file
+    (up to ``--connect-timeout``), and a file that never comes is a clear usage error."""
+    import threading
+
+    from mrcussp.cmd_agent import _credential
+    from mrcussp.errors import UsageError
+    from schemas.missions import ZenohCredential
+
+    cred = ZenohCredential(mission="m1", robot="r0", user="robot-abc", password="p" * 40)
+    path = tmp_path / "r0" / "credentials.json"
+    with pytest.raises(UsageError, match="credentials.json"):
+        _credential(path, "m1", "r0", wait=0.3)
+
+    def write() -> None:
+        time.sleep(0.5)
+        path.parent.mkdir()
+        tmp = path.with_suffix(".tmp")  # whole, as the service writes it
+        tmp.write_text(cred.model_dump_json())
+        tmp.replace(path)
+
+    t = threading.Thread(target=write)
+    t.start()
+    try:
+        assert _credential(path, "m1", "r0", wait=30) == cred
+    finally:
+        t.join()
 
 
 def test_the_healthcheck_asks_a_real_route():
@@ -472,9 +562,7 @@ def test_the_startup_mission_names_the_agent_services(clean_env):
 
     instrs = dockerfile()
     svcs = services()
-    rname, _ = router_service(svcs)
     sname, service = serving(svcs, instrs)
-    assert rname in service["depends_on"]
     mission = json.loads(environment(service)["MRCUSSP_STARTUP_MISSION"])
     robots = []
     for name, argv in agents(svcs, instrs).items():
@@ -500,6 +588,7 @@ def test_the_readme_documents_the_ports_and_the_environment():
     instrs = dockerfile()
     doc, knobs = load_compose()
     names = set(image_env(instrs)) - TOOL_ENV
+    names |= {s["environment"] for s in doc.get("secrets", {}).values() if "environment" in s}
     published = set()
     for svc in doc["services"].values():
         names |= set(environment(svc))
@@ -551,45 +640,56 @@ def _stop(p: Proc, timeout: float = 20.0) -> None:
             p.popen.wait(5)
 
 
-def _no_router_at(endpoint: str) -> bool:
+def _session_opens(endpoint: str, credential: Any = None) -> bool:
+    """Can a zenoh client session open at ``endpoint`` (logged in with ``credential``)?"""
     import zenoh
 
-    from robot_agent.agent import client_config
+    from robot_agent.session import client_config
 
     try:
-        s = zenoh.open(client_config(endpoint))
+        s = zenoh.open(client_config(endpoint, credential=credential))
     except Exception:
-        return True
+        return False
     s.close()
-    return False
+    return True
 
 
 @pytest.mark.timeout(300)
 def test_the_containers_commands_complete_a_mission_on_loopback(tmp_path, clean_env):
+    from schemas.missions import ZenohCredential
+
     instrs = dockerfile()
-    svcs = services()
-    rname, router = router_service(svcs)
+    doc, _ = load_compose()
+    svcs = doc["services"]
     sname, service = serving(svcs, instrs)
     zport, hport = free_port(), free_port()
-    data = tmp_path / "data"  # the service's /data volume
-    data.mkdir()
+    volumes = {name: tmp_path / "volumes" / name for name in doc["volumes"]}
+    for v in volumes.values():
+        v.mkdir(parents=True, mode=0o700)
 
     def local(value: str) -> str:
         """A container's endpoint or address, on this host's loopback."""
         m = ENDPOINT.match(value)
-        if m and m.group("host") in (rname, "0.0.0.0", "[::]"):
+        if m and m.group("host") in (sname, "0.0.0.0", "[::]"):
             return f"tcp/127.0.0.1:{zport}"
         return value
+
+    def mounted(svc: dict[str, Any], path: str) -> str:
+        """A container's path, where its volume (or the volume's subpath) is here."""
+        for v in volume_mounts(svc):
+            if path == v["target"] or path.startswith(v["target"].rstrip("/") + "/"):
+                here = volumes[v["source"]] / v.get("volume", {}).get("subpath", "")
+                return str(here / os.path.relpath(path, v["target"]))
+        return path
 
     def env_of(svc: dict[str, Any]) -> dict[str, str]:
         env = {k: v for k, v in os.environ.items() if not k.startswith("MRCUSSP_")}
         env.update(image_env(instrs))
         env.update(environment(svc))
-        env = {k: local(v) for k, v in env.items()}
+        env = {k: mounted(svc, local(v)) for k, v in env.items()}
         env["MRCUSSP_HOST"] = "127.0.0.1"  # 0.0.0.0 in the container; loopback only here
         env["MRCUSSP_PORT"] = str(hport)
-        env["MRCUSSP_MISSIONS_DB"] = str(data / Path(env["MRCUSSP_MISSIONS_DB"]).name)
-        env["MRCUSSP_TOKENS_FILE"] = str(tmp_path / "tokens.txt")  # the Fleet's token
+        env["MRCUSSP_TOKENS_FILE"] = str(tmp_path / "tokens.txt")  # the Fleet's token (secret)
         return env
 
     procs: list[Proc] = []
@@ -609,10 +709,8 @@ def test_the_containers_commands_complete_a_mission_on_loopback(tmp_path, clean_
     fleet = Fleet(tmp_path, http_port=hport)  # only its HTTP helpers: it starts nothing
     endpoint = f"tcp/127.0.0.1:{zport}"
     try:
-        # router (zenohd's flags, given to the stand-in), then the service once it listens
-        rproc = start(rname, [*mrcussp, "router", *map(local, router["command"])], env_of({}))
-        _wait_tcp(zport, 30, rproc)
         senv = env_of(service)
+        assert senv["MRCUSSP_ZENOH_LISTEN"] == endpoint
         sproc = start(sname, [*mrcussp, *command(service, instrs)[1:]], senv)
         # depends_on service_healthy: the image's own healthcheck command, until it passes
         hc = healthcheck_argv(instrs)
@@ -622,11 +720,27 @@ def test_the_containers_commands_complete_a_mission_on_loopback(tmp_path, clean_
             assert sproc.popen.poll() is None, logs()
             assert time.monotonic() < deadline, f"the healthcheck never passed\n{logs()}"
             time.sleep(0.5)
-        agent_procs = [
-            start(name, [*mrcussp, *argv[1:]], env_of(svcs[name]))
-            for name, argv in agents(svcs, instrs).items()
-        ]
+        # healthy: the service has written each robot's login, private to its folder
+        folder = Path(senv["MRCUSSP_STARTUP_CREDENTIALS_DIR"])
+        files = {}
+        for robot in (f"r{i}" for i in range(mission["robots"])):
+            f = folder / robot / "credentials.json"
+            assert f.is_file(), f"{f} not written\n{logs()}"
+            assert f.stat().st_mode & 0o777 == 0o600 and f.parent.stat().st_mode & 0o777 == 0o700
+            cred = ZenohCredential.model_validate_json(f.read_bytes())
+            assert (cred.mission, cred.robot) == (mission["id"], robot)
+            files[robot] = cred
+        agent_procs = []
+        for name, argv in agents(svcs, instrs).items():
+            aenv = env_of(svcs[name])
+            robot = argv[argv.index("--id") + 1]
+            assert Path(aenv["MRCUSSP_AGENT_CREDENTIALS"]).parent == folder / robot
+            agent_procs.append(start(name, [*mrcussp, *argv[1:]], aenv))
         assert len(agent_procs) == mission["robots"]
+        # the hub refuses a session with no login, or with a robot's user and a wrong password
+        assert not _session_opens(endpoint), "an anonymous session joined the hub"
+        forged = files["r0"].model_copy(update={"password": "x" * 40})
+        assert not _session_opens(endpoint, forged), "a wrong password joined the hub"
 
         info = fleet.wait_status(
             mission["id"],
@@ -643,18 +757,18 @@ def test_the_containers_commands_complete_a_mission_on_loopback(tmp_path, clean_
             p.popen.wait(20)
             assert p.popen.returncode == 0, p.tail()
         service_log = sproc.log.read_text()
-        assert "zenoh hub connected to the router" in service_log
+        assert "zenoh hub listening" in service_log
         assert "startup mission created" in service_log
+        assert "startup credentials written" in service_log
     finally:
-        for p in reversed(procs):  # agents, service, router: compose's stop order
+        for p in reversed(procs):  # agents, then the service: compose's stop order
             _stop(p)
     hung = [p.name for p in procs if p.killed]
     assert not hung, f"did not exit on SIGTERM: {hung}\n{logs()}"
     assert sproc.popen.returncode in (0, -signal.SIGTERM), sproc.tail()
     assert "zenoh hub closed" in sproc.log.read_text()
-    assert rproc.popen.returncode == 0 and "mrcussp router: stopped" in rproc.log.read_text()
-    # nothing is left listening, and no zenoh session can be joined at the router's address
+    # nothing is left listening at the hub's address
     with socket.socket() as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         s.bind(("127.0.0.1", zport))
-    assert _no_router_at(endpoint)
+    assert not _session_opens(endpoint)
