@@ -56,8 +56,8 @@ services:
       MRCUSSP_STARTUP_MISSION: >-
         {"id": "${MISSION:-m1}", "domain": "${DOMAIN:-salp-hardware}", "robots": 5,
         "true_context": "${TRUE_CONTEXT:-coral-sensitive}"}
-    secrets:
-      - tokens
+    secrets:  # copied into the container for the image's user only
+      - {source: tokens, uid: "10001", gid: "10001", mode: 0400}
     ports:
       - "127.0.0.1:8000:8000"
       - "127.0.0.1:7447:7447"

@@ -1,12 +1,12 @@
 """``mrcussp router``: a zenoh router in a Python process, standing in for ``zenohd``.
 
-No ``zenohd`` binary is installable here (see ``shared/docs/zenoh-notes.md``); in containers
-the official ``eclipse/zenoh`` image is the router (``docker/compose.yaml``). This command
-accepts the subset of ``zenohd``'s flags that the compose file gives that image
-(``-l/--listen``, ``-e/--connect``, ``--no-multicast-scouting``, ``--rest-http-port none``),
-so the tests run the router container's very command line with ``mrcussp router`` in place
-of ``zenohd``. The session is opened in mode ``router`` with multicast scouting always off,
-runs until SIGTERM or SIGINT, and is closed before the process exits.
+No ``zenohd`` binary is installable here (see ``shared/docs/zenoh-notes.md``). This command
+accepts a subset of ``zenohd``'s flags (``-l/--listen``, ``-e/--connect``,
+``--no-multicast-scouting``, ``--rest-http-port none``), so a router's command line can be
+tried with ``mrcussp router`` in place of ``zenohd``. It configures no authentication:
+``docker/compose.yaml`` runs no router, its service is the authenticated hub. The session
+is opened in mode ``router`` with multicast scouting always off, runs until SIGTERM or
+SIGINT, and is closed before the process exits.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The service's zenoh session: the hub the robot agents connect to as clients.
 
 Opened in the FastAPI lifespan (``listen`` on the configured endpoint, multicast scouting
-off) and always closed in its ``finally``. With ``connect`` endpoints (a zenoh router, e.g.
-the ``router`` container of ``docker/compose.yaml``) the session is instead a client of that
+off) and always closed in its ``finally``. With ``connect`` endpoints (an external zenoh
+router, e.g. a mesh of them: docs/scaling.md) the session is instead a client of that
 router, like the agents, retried until ``connect_timeout``; that router's configuration
 then decides who may connect.
 

@@ -505,8 +505,12 @@ def test_each_robot_reads_only_its_own_login_and_the_tokens_are_a_secret(clean_e
     run = " ".join(i.args for i in final_stage(instrs) if i.name == "RUN")
     assert folder in run and f"chmod 0700 {folder}" in run
     # the operator's token: a compose secret, the service's tokens file
-    (secret,) = service["secrets"]
+    (mount,) = service["secrets"]
+    secret = mount if isinstance(mount, str) else mount["source"]
     assert environment(service)["MRCUSSP_TOKENS_FILE"] == f"/run/secrets/{secret}"
+    user = one(instrs, "USER").args.split(":")
+    assert isinstance(mount, dict) and [mount["uid"], mount["gid"]] == user, "the image's user"
+    assert mount["mode"] & 0o077 == 0, "readable by the service's user only"
     assert set(doc["secrets"][secret]) == {"environment"}, "from the host's environment"
 
 
