@@ -181,6 +181,18 @@ def test_reservation_release_restores_the_counts():
     assert not r.vertex and not r.edge and not r.parked and r.last_time == -1
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.integers(0, 5), st.integers(1, 6)), max_size=30))
+def test_reservation_last_time_follows_adds_and_removes(ops):
+    r = Reservation(size=64)
+    for add, agent, length in ops:
+        if add and agent not in r.paths:
+            r.add(agent, tuple(range(agent * 8, agent * 8 + length)))
+        elif not add and agent in r.paths:
+            r.remove(agent)
+        assert r.last_time == max((len(p) - 1 for p in r.paths.values()), default=-1)
+
+
 # -- the registry, the CLI and /plan --------------------------------------------------------
 GRID = TINY_GRID
 

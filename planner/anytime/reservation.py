@@ -35,7 +35,7 @@ class Reservation:
     Mutable and private to one solve, like :class:`planner.constraints.Occupancy`.
     """
 
-    __slots__ = ("size", "paths", "vertex", "edge", "parked")
+    __slots__ = ("size", "paths", "vertex", "edge", "parked", "_ends", "_last")
 
     def __init__(self, size: int) -> None:
         self.size = size
@@ -43,6 +43,8 @@ class Reservation:
         self.vertex: dict[int, int] = {}  #: ``t * size + v`` -> fixed robots there
         self.edge: dict[int, int] = {}  #: forbidden ``(t * size + b) * size + a`` -> count
         self.parked: dict[int, int] = {}  #: goal cell -> arrival time of its fixed robot
+        self._ends: dict[int, int] = {}  #: last time step of a fixed path -> robots
+        self._last = -1  #: :attr:`last_time`, kept up to date by :meth:`add`
 
     def add(self, agent: int, path: Sequence[int], sign: int = 1) -> None:
         """Fix ``agent`` on ``path`` (``sign=-1``: release it)."""
@@ -61,6 +63,16 @@ class Reservation:
                     edge[ek] = n
                 else:
                     del edge[ek]
+        end = len(path) - 1
+        n = self._ends.get(end, 0) + sign
+        if n:
+            self._ends[end] = n
+        else:
+            del self._ends[end]
+        if sign > 0:
+            self._last = max(self._last, end)
+        elif end == self._last and not n:
+            self._last = max(self._ends, default=-1)
         if sign > 0:
             self.paths[agent] = tuple(path)
             self.parked[path[-1]] = len(path) - 1
@@ -73,7 +85,8 @@ class Reservation:
 
     @property
     def last_time(self) -> int:
-        return max((len(p) - 1 for p in self.paths.values()), default=-1)
+        """The last time step of any fixed path (-1: none)."""
+        return self._last
 
     def constraints(self, goal: int) -> AgentConstraints:
         """The constraints of a robot bound for ``goal`` against every fixed path."""
