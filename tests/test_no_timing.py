@@ -15,6 +15,7 @@ awaited event never comes.
 from __future__ import annotations
 
 import ast
+import copy
 import re
 from pathlib import Path
 
@@ -69,6 +70,19 @@ def _timing(expr: ast.AST, names: set[str]) -> bool:
     return False
 
 
+def _outside_calls(expr: ast.AST) -> ast.AST:
+    """``expr`` without the keyword arguments of its calls: ``Observation(stamp=time.time())``
+    is a message, not a time, while ``max(time.monotonic(), t) - t0`` stays a time."""
+
+    class Cut(ast.NodeTransformer):
+        def visit_Call(self, node: ast.Call) -> ast.AST:
+            node.keywords = []
+            self.generic_visit(node)
+            return node
+
+    return Cut().visit(copy.deepcopy(expr))
+
+
 def _timing_names(tree: ast.AST) -> set[str]:
     """Names assigned from a timing value, to a fixed point (``t0``, then ``elapsed``)."""
     names: set[str] = set()
@@ -77,7 +91,7 @@ def _timing_names(tree: ast.AST) -> set[str]:
         grew = False
         for n in ast.walk(tree):
             if isinstance(n, ast.Assign | ast.AugAssign | ast.AnnAssign) and n.value is not None:
-                if not _timing(n.value, names):
+                if not _timing(_outside_calls(n.value), names):
                     continue
                 targets = n.targets if isinstance(n, ast.Assign) else [n.target]
                 for t in targets:
@@ -144,6 +158,7 @@ def test_no_test_asserts_timing(path: Path):
         "assert p50_ms < 34 and work < 10",
         "assert frames['p95'] < 10",
         "def f():\n    t0 = time.monotonic()\n    assert ok and time.monotonic() - t0 < 5",
+        "t1 = max(time.monotonic(), 0) - t0\nassert t1 < 5",
     ],
 )
 def test_the_scan_finds_a_timing_assert(source: str):
@@ -158,6 +173,8 @@ def test_the_scan_finds_a_timing_assert(source: str):
         "assert move_seconds(angle) <= period + 1e-9",  # a model's time, not the clock's
         "assert out['seconds'] == out['seconds']",
         "t0 = time.perf_counter()\nassert len(rows) >= 3",
+        # a message stamped with the clock is not a time
+        "obs = Observation(stamp=time.time())\nobs = [1, 2]\nassert len(obs) >= 2",
     ],
 )
 def test_the_scan_passes_what_is_no_timing(source: str):
