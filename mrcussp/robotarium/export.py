@@ -181,7 +181,7 @@ def _data_block(mission: Mission, headless: bool) -> str:
         *(f"    {list(s)!r}," for s in steps),
         "]",
         "#: WAIT_FOR[t][i]: robots that must leave robot i's step-t cell before it enters",
-        "WAIT_FOR = [",
+        "WAIT_FOR: list[list[list[int]]] = [",
         *(f"    {w!r}," for w in waits),
         "]",
         f"OBSTACLES = {obstacles!r}",

@@ -3,7 +3,7 @@
 ``mrcussp robotarium export`` copies this file and replaces the block between the two
 ``mission data`` markers with one mission's waypoints, landmarks and belief. The written
 script imports only numpy and the Robotarium's ``rps`` package, so it can be submitted as it
-is.
+is (its annotations use only builtins, numpy and rps for that reason).
 
 Grid -> arena: one grid cell is a 0.2 m square. The grid is centred on the arena, whose
 origin (0, 0) is its centre, x to the right, y up (a 16 x 10 grid fills the 3.2 m x 2.0 m
@@ -36,7 +36,7 @@ ROBOTS = ["r0"]
 #: WAYPOINTS[t][i]: robot i's cell (col, row) at step t
 WAYPOINTS = [[(0, 0)], [(1, 0)]]
 #: WAIT_FOR[t][i]: robots that must leave robot i's step-t cell before it enters
-WAIT_FOR = [[[]], [[]]]
+WAIT_FOR: list[list[list[int]]] = [[[]], [[]]]
 OBSTACLES = [(4, 2)]
 #: (name, slot cells)
 LANDMARKS = [("cave", [(8, 1)])]
@@ -57,18 +57,18 @@ SPEED_MARGIN = 0.9  # fraction of the GTernal's wheel-speed limit used
 MAX_ITERATIONS_PER_STEP = 1500  # 50 s at 0.033 s per iteration
 
 
-def to_arena(cell):
+def to_arena(cell: tuple[int, int]) -> tuple[float, float]:
     """Centre (x, y) in metres of grid cell (col, row)."""
     col, row = cell
     return ((col - (COLUMNS - 1) / 2) * CELL, ((ROWS - 1) / 2 - row) * CELL)
 
 
-def points(t):
+def points(t: int) -> np.ndarray:
     """2 x N array of the robots' waypoints at step t."""
     return np.array([to_arena(c) for c in WAYPOINTS[t]]).T
 
 
-def initial_headings():
+def initial_headings() -> list[float]:
     """Each robot faces its first move (0, along +x, if it never moves)."""
     out = []
     for i in range(len(ROBOTS)):
@@ -82,7 +82,7 @@ def initial_headings():
     return out
 
 
-def limit_wheels(r, dxu):
+def limit_wheels(r: robotarium.Robotarium, dxu: np.ndarray) -> np.ndarray:
     """Scale every robot's (v, w) by one factor so that no wheel exceeds the margin.
 
     A common factor keeps the barrier certificate's pairwise constraints satisfied."""
@@ -92,7 +92,7 @@ def limit_wheels(r, dxu):
     return dxu * (limit / peak) if peak > limit else dxu
 
 
-def draw_mission(r):
+def draw_mission(r: robotarium.Robotarium) -> "BeliefPanel | None":
     """Obstacles, landmark slots, goals and a belief panel on the arena (as in Fig. 5)."""
     if not SHOW_FIGURE:
         return None
@@ -115,47 +115,89 @@ def draw_mission(r):
         ax.text(x - h, y + h + 0.01, name, fontsize=7, color="tab:orange", zorder=1)
     goals = points(len(WAYPOINTS) - 1)
     ax.scatter(goals[0, :], goals[1, :], marker="*", s=120, color="tab:green", zorder=1)
-    bars, labels = [], []
-    for k, name in enumerate(CONTEXTS):
-        y = _row(k)
-        bars.append(ax.fill(*_bar(y, 0.0), color="tab:blue", alpha=0.7, zorder=3)[0])
-        labels.append(ax.text(PANEL[0] + 0.42, y, name, fontsize=7, zorder=3))
-    title = ax.text(PANEL[0], PANEL[1] - 0.03, "belief", fontsize=7, weight="bold", zorder=3)
-    ax.text(PANEL[0], -0.98, TITLE, fontsize=6, zorder=3)
-    return bars, labels, title
+    return BeliefPanel(r)
 
 
 PANEL = (-1.55, 0.95)  # top-left corner of the belief panel, metres
 
 
-def _row(k):
+def _row(k: int) -> float:
     """Height of context k's belief bar."""
     return PANEL[1] - 0.1 - 0.07 * k
 
 
-def _bar(y, p):
+def _bar(y: float, p: float) -> tuple[list[float], list[float]]:
     """Corners (xs, ys) of a belief bar of probability p at height y."""
     x0, x1 = PANEL[0], PANEL[0] + 0.4 * p
     return [x0, x1, x1, x0], [y, y, y + 0.05, y + 0.05]
 
 
-def show_belief(art, t):
+class BeliefPanel:
+    """The belief panel's artists: one bar and one label per context, and a title."""
+
+    def __init__(self, r: robotarium.Robotarium) -> None:
+        ax = r.axes
+        drawn = [
+            (
+                ax.fill(*_bar(_row(k), 0.0), color="tab:blue", alpha=0.7, zorder=3)[0],
+                ax.text(PANEL[0] + 0.42, _row(k), name, fontsize=7, zorder=3),
+            )
+            for k, name in enumerate(CONTEXTS)
+        ]
+        self.bars = [bar for bar, _ in drawn]
+        self.labels = [label for _, label in drawn]
+        self.title = ax.text(
+            PANEL[0], PANEL[1] - 0.03, "belief", fontsize=7, weight="bold", zorder=3
+        )
+        ax.text(PANEL[0], -0.98, TITLE, fontsize=6, zorder=3)
+
+
+def show_belief(art: BeliefPanel | None, t: int) -> None:
     """Redraw the belief bars for step t (the latest BELIEF entry at or before t)."""
     if art is None:
         return
     probs = BELIEF[0][1]
-    for step, p in BELIEF:
+    for step, then in BELIEF:
         if step <= t:
-            probs = p
-    bars, labels, title = art
-    for k, (bar, label, name, p) in enumerate(zip(bars, labels, CONTEXTS, probs, strict=True)):
+            probs = then
+    for k, (bar, label, name, p) in enumerate(
+        zip(art.bars, art.labels, CONTEXTS, probs, strict=True)
+    ):
         xs, ys = _bar(_row(k), p)
         bar.set_xy(list(zip(xs, ys, strict=True)))
         label.set_text(f"{name} {p:.2f}")
-    title.set_text(f"belief at step {t}")
+    art.title.set_text(f"belief at step {t}")
 
 
-def drive(r, x, control, here, goal, waits, tolerance):
+class Control:
+    """One control step: the simulator's single-integrator position controller, its mapping
+    to unicycle (v, w) and the unicycle barrier certificate, applied in that order."""
+
+    def __init__(self) -> None:
+        # The centre's position error drives a point PROJECTION ahead of it (the simulator's
+        # single-integrator controller and mapping); at rest that point is the centre's error
+        # away, so the centre itself converges on the waypoint.
+        self.position = create_si_position_controller(
+            x_velocity_gain=GAIN, y_velocity_gain=GAIN, velocity_magnitude_limit=SPEED
+        )
+        self.si_to_uni, _ = create_si_to_uni_mapping(projection_distance=PROJECTION)
+        self.barrier = create_unicycle_barrier_certificate(
+            safety_radius=SAFETY_RADIUS, projection_distance=PROJECTION
+        )
+
+    def __call__(self, x: np.ndarray, target: np.ndarray) -> np.ndarray:
+        return self.barrier(self.si_to_uni(self.position(x[:2, :], target), x), x)
+
+
+def drive(
+    r: robotarium.Robotarium,
+    x: np.ndarray,
+    control: Control,
+    here: np.ndarray,
+    goal: np.ndarray,
+    waits: list[list[int]],
+    tolerance: float,
+) -> tuple[np.ndarray, bool]:
     """Drive every robot from ``here`` to ``goal`` (2 x N); returns (poses, arrived)."""
     n = len(ROBOTS)
     released = [not w for w in waits]
@@ -175,7 +217,7 @@ def drive(r, x, control, here, goal, waits, tolerance):
     return x, False
 
 
-def main():
+def main() -> None:
     n = len(ROBOTS)
     start = points(0)
     initial = np.vstack([start, np.array(initial_headings())[None, :]])
@@ -185,20 +227,7 @@ def main():
         initial_conditions=initial,
         sim_in_real_time=SIM_IN_REAL_TIME,
     )
-    # The centre's position error drives a point PROJECTION ahead of it (the simulator's
-    # single-integrator controller and mapping); at rest that point is the centre's error
-    # away, so the centre itself converges on the waypoint.
-    position = create_si_position_controller(
-        x_velocity_gain=GAIN, y_velocity_gain=GAIN, velocity_magnitude_limit=SPEED
-    )
-    si_to_uni, _ = create_si_to_uni_mapping(projection_distance=PROJECTION)
-    barrier = create_unicycle_barrier_certificate(
-        safety_radius=SAFETY_RADIUS, projection_distance=PROJECTION
-    )
-
-    def control(x, target):
-        return barrier(si_to_uni(position(x[:2, :], target), x), x)
-
+    control = Control()
     art = draw_mission(r)
     show_belief(art, 0)
     x = r.get_poses()
@@ -208,7 +237,7 @@ def main():
             print(f"step {t}: not every robot reached its waypoint in time")
         show_belief(art, t)
     last = points(len(WAYPOINTS) - 1)
-    still = [[] for _ in range(n)]
+    still: list[list[int]] = [[] for _ in range(n)]
     x, ok = drive(r, x, control, last, last, still, SETTLED)
     if not ok:
         print("end: not every robot settled at its goal")
