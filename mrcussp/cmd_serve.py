@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 from mrcussp.errors import UsageError
 
@@ -63,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
     from service.logs import configure
     from service.settings import Settings
 
-    overrides = {
+    # argparse values are untyped; Settings validates each one (a bad one is a UsageError)
+    overrides: dict[str, Any] = {
         k: v
         for k, v in (
             ("host", args.host),
