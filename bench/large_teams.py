@@ -53,7 +53,7 @@ def instance(data: Path, name: str, k: int, objectives: int, seed: int) -> tuple
         rng = random.Random(seed * 100_003 + k)
         starts, goals = rng.sample(free, k), rng.sample(free, k)
         label = f"seed:{seed}"
-    return MapfProblem(grid, costs(grid, objectives, seed), starts, goals), label
+    return MapfProblem(grid, costs(grid, objectives, seed), tuple(starts), tuple(goals)), label
 
 
 def costs(grid: Grid, objectives: int, seed: int) -> CostModel:

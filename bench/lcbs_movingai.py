@@ -40,11 +40,16 @@ import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, fields, replace
+from multiprocessing.connection import Connection
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from planner.lcbs import ConflictRank, LcbsConfig
+
+if TYPE_CHECKING:
+    from planner import MapfProblem
 
 ROOT = Path(__file__).resolve().parents[1]
 #: the reference data (``../shared`` beside the clone; ``MRCUSSP_SHARED`` overrides it)
@@ -98,7 +103,7 @@ def load_reference(path: Path = PEERS) -> dict[tuple[str, int, int], Reference]:
     return out
 
 
-def build_problem(run: Run):
+def build_problem(run: Run) -> MapfProblem:
     from planner import CostModel, MapfProblem, Objective
     from planner.movingai import load_map, load_scen
 
@@ -121,10 +126,11 @@ def build_problem(run: Run):
             for i in range(run.objectives)
         )
         costs = CostModel(grid, objs)
-    return MapfProblem(grid, costs, starts, goals)
+    return MapfProblem(grid, costs, tuple(starts), tuple(goals))
 
 
-VARIANTS = {
+#: LcbsConfig overrides by variant (values of each field's own type)
+VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
     "no-pairwise": {"pairwise": False},
     "no-heuristic": {"heuristic": False, "pairwise": False},
@@ -140,7 +146,7 @@ VARIANTS = {
 }
 
 
-def _solve(run: Run, conn) -> None:
+def _solve(run: Run, conn: Connection) -> None:
     """Child process: solve ``run`` and send one dict; an exception is sent as a crash."""
     try:
         from planner import LcbsConfig, lcbs, validate_plan
@@ -213,7 +219,15 @@ def _summary(rows: list[dict]) -> str:
     return text
 
 
-def _series(maps, objectives, robots, instances, budget, jobs, variant="default"):
+def _series(
+    maps: list[str],
+    objectives: list[int],
+    robots: list[int],
+    instances: int,
+    budget: float,
+    jobs: int,
+    variant: str = "default",
+) -> list[dict]:
     results = []
     with ThreadPoolExecutor(jobs) as pool:  # each thread drives one solver process
         for m in maps:
@@ -230,7 +244,7 @@ def _series(maps, objectives, robots, instances, budget, jobs, variant="default"
     return results
 
 
-def table(results) -> str:
+def table(results: list[dict]) -> str:
     groups: dict[tuple, list] = {}
     for r in results:
         groups.setdefault((r["map"], r["objectives"], r["robots"], r["variant"]), []).append(r)
@@ -247,7 +261,9 @@ def table(results) -> str:
 
 
 # -- the shared ladder against CBSH2-RTC (issue #14) ------------------------------------------
-def ladder(maps, instances, budget, jobs, max_k, step=10) -> list[dict]:
+def ladder(
+    maps: list[str], instances: int, budget: float, jobs: int, max_k: int | None, step: int = 10
+) -> list[dict]:
     """k = step, 2 step, ... per map until no instance of a k is solved (or ``max_k``)."""
     results = []
     with ThreadPoolExecutor(jobs) as pool:
@@ -278,13 +294,17 @@ def ladder_rows(results: list[dict], refs: dict[tuple[str, int, int], Reference]
         theirs = {r["instance"]: refs.get((m, r["instance"], k)) for r in rows}
         known = [v for v in theirs.values() if v is not None]
         ref_ok = [v for v in known if v.solved]
-        both = [r for r in rows if r["valid"] and (v := theirs[r["instance"]]) and v.solved]
-        lcbs_both = _median([r["seconds"] for r in both])
-        ref_both = _median([theirs[r["instance"]].seconds for r in both])
+        both = [
+            (r, v)
+            for r in rows
+            if r["valid"] and (v := theirs[r["instance"]]) is not None and v.solved
+        ]
+        lcbs_both = _median([r["seconds"] for r, _ in both])
+        ref_both = _median([v.seconds for _, v in both if v.seconds is not None])
         mismatches = [
-            {"instance": r["instance"], "lcbs": r["total"], "cbsh2rtc": theirs[r["instance"]].soc}
-            for r in both
-            if r["total"] != [theirs[r["instance"]].soc]
+            {"instance": r["instance"], "lcbs": r["total"], "cbsh2rtc": v.soc}
+            for r, v in both
+            if r["total"] != [v.soc]
         ]
         out.append(
             {
@@ -304,7 +324,9 @@ def ladder_rows(results: list[dict], refs: dict[tuple[str, int, int], Reference]
                 ],
                 # None: the reference table has no row for this k
                 "cbsh2rtc_solved": len(ref_ok) if len(known) == len(rows) else None,
-                "cbsh2rtc_median_s": _median([v.seconds for v in ref_ok]) if known else None,
+                "cbsh2rtc_median_s": (
+                    _median([v.seconds for v in ref_ok if v.seconds is not None]) if known else None
+                ),
                 "cbsh2rtc_only": sorted(
                     r["instance"]
                     for r in rows
@@ -313,7 +335,9 @@ def ladder_rows(results: list[dict], refs: dict[tuple[str, int, int], Reference]
                 "both": len(both),
                 "lcbs_median_both_s": lcbs_both,
                 "cbsh2rtc_median_both_s": ref_both,
-                "ratio_of_medians": lcbs_both / ref_both if both and ref_both else None,
+                "ratio_of_medians": (
+                    lcbs_both / ref_both if lcbs_both is not None and ref_both else None
+                ),
                 "soc_checked": len(both),
                 "soc_mismatches": mismatches,
             }

@@ -59,7 +59,9 @@ def stage2_config(algorithm: str) -> Any:
         knob = algorithm.removeprefix("lcbs-no-")
         if knob not in KNOBS:
             raise ValueError(f"unknown LCBS ablation {algorithm!r}")
-        cfg = dataclasses.replace(cfg, **{knob: False})
+        # mypy checks ** against every field's type; KNOBS are LcbsConfig's bool fields
+        off: dict[str, Any] = {knob: False}
+        cfg = dataclasses.replace(cfg, **off)
     return cfg
 
 
