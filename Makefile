@@ -29,7 +29,7 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 
 typecheck: $(STAMP)
-	$(BIN)/mypy planner schemas service robot_agent
+	$(BIN)/mypy  # the packages listed in pyproject.toml [tool.mypy] files
 
 pytest: $(STAMP) browser
 	$(BIN)/pytest -q
