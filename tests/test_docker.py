@@ -658,85 +658,109 @@ def _session_opens(endpoint: str, credential: Any = None) -> bool:
     return True
 
 
-@pytest.mark.timeout(300)
-def test_the_containers_commands_complete_a_mission_on_loopback(tmp_path, clean_env):
-    from schemas.missions import ZenohCredential
+@dataclass
+class Rehearsal:
+    """The compose deployment as local processes: hosts on loopback, free ports, each named
+    volume a folder (a ``subpath`` mount its subfolder)."""
 
-    instrs = dockerfile()
-    doc, _ = load_compose()
-    svcs = doc["services"]
-    sname, service = serving(svcs, instrs)
-    zport, hport = free_port(), free_port()
-    volumes = {name: tmp_path / "volumes" / name for name in doc["volumes"]}
-    for v in volumes.values():
-        v.mkdir(parents=True, mode=0o700)
+    tmp_path: Path
+    instrs: list[Instruction] = field(default_factory=dockerfile)
+    doc: dict[str, Any] = field(default_factory=lambda: load_compose()[0])
+    zport: int = field(default_factory=free_port)
+    hport: int = field(default_factory=free_port)
+    procs: list[Proc] = field(default_factory=list)
 
-    def local(value: str) -> str:
+    def __post_init__(self) -> None:
+        self.svcs = self.doc["services"]
+        self.sname, self.service = serving(self.svcs, self.instrs)
+        self.volumes = {n: self.tmp_path / "volumes" / n for n in self.doc["volumes"]}
+        for v in self.volumes.values():
+            v.mkdir(parents=True, mode=0o700, exist_ok=True)
+        self.endpoint = f"tcp/127.0.0.1:{self.zport}"
+
+    def local(self, value: str) -> str:
         """A container's endpoint or address, on this host's loopback."""
         m = ENDPOINT.match(value)
-        if m and m.group("host") in (sname, "0.0.0.0", "[::]"):
-            return f"tcp/127.0.0.1:{zport}"
+        if m and m.group("host") in (self.sname, "0.0.0.0", "[::]"):
+            return self.endpoint
         return value
 
-    def mounted(svc: dict[str, Any], path: str) -> str:
+    def mounted(self, svc: dict[str, Any], path: str) -> str:
         """A container's path, where its volume (or the volume's subpath) is here."""
         for v in volume_mounts(svc):
             if path == v["target"] or path.startswith(v["target"].rstrip("/") + "/"):
-                here = volumes[v["source"]] / v.get("volume", {}).get("subpath", "")
+                here = self.volumes[v["source"]] / v.get("volume", {}).get("subpath", "")
                 return str(here / os.path.relpath(path, v["target"]))
         return path
 
-    def env_of(svc: dict[str, Any]) -> dict[str, str]:
+    def env_of(self, svc: dict[str, Any]) -> dict[str, str]:
         env = {k: v for k, v in os.environ.items() if not k.startswith("MRCUSSP_")}
-        env.update(image_env(instrs))
+        env.update(image_env(self.instrs))
         env.update(environment(svc))
-        env = {k: mounted(svc, local(v)) for k, v in env.items()}
+        env = {k: self.mounted(svc, self.local(v)) for k, v in env.items()}
         env["MRCUSSP_HOST"] = "127.0.0.1"  # 0.0.0.0 in the container; loopback only here
-        env["MRCUSSP_PORT"] = str(hport)
-        env["MRCUSSP_TOKENS_FILE"] = str(tmp_path / "tokens.txt")  # the Fleet's token (secret)
+        env["MRCUSSP_PORT"] = str(self.hport)
+        # the compose secret: the Fleet's token file
+        env["MRCUSSP_TOKENS_FILE"] = str(self.tmp_path / "tokens.txt")
         return env
 
-    procs: list[Proc] = []
-
-    def start(name: str, argv: list[str], env: dict[str, str]) -> Proc:
-        log = tmp_path / f"{name}.log"
+    def start(self, name: str, argv: list[str], env: dict[str, str]) -> Proc:
+        log = self.tmp_path / f"{name}-{len(self.procs)}.log"
         with open(log, "wb") as f:
             p = subprocess.Popen(argv, env=env, stdout=f, stderr=subprocess.STDOUT)
-        procs.append(Proc(name, p, log))
-        return procs[-1]
+        self.procs.append(Proc(name, p, log))
+        return self.procs[-1]
 
-    def logs() -> str:
-        return "\n".join(p.tail() for p in procs)
+    def logs(self) -> str:
+        return "\n".join(p.tail() for p in self.procs)
 
-    mrcussp = _mrcussp()
-    mission = json.loads(environment(service)["MRCUSSP_STARTUP_MISSION"])
-    fleet = Fleet(tmp_path, http_port=hport)  # only its HTTP helpers: it starts nothing
-    endpoint = f"tcp/127.0.0.1:{zport}"
-    try:
-        senv = env_of(service)
-        assert senv["MRCUSSP_ZENOH_LISTEN"] == endpoint
-        sproc = start(sname, [*mrcussp, *command(service, instrs)[1:]], senv)
-        # depends_on service_healthy: the image's own healthcheck command, until it passes
-        hc = healthcheck_argv(instrs)
+    def start_service(self) -> Proc:
+        """The service, once compose's ``service_healthy`` holds: the image's own
+        healthcheck command passes."""
+        senv = self.env_of(self.service)
+        sproc = self.start(self.sname, [*_mrcussp(), *command(self.service, self.instrs)[1:]], senv)
+        hc = healthcheck_argv(self.instrs)
         hc = [sys.executable if hc[0] == "python" else hc[0], *hc[1:]]
         deadline = time.monotonic() + 90
         while subprocess.run(hc, env=senv, capture_output=True, timeout=10).returncode != 0:
-            assert sproc.popen.poll() is None, logs()
-            assert time.monotonic() < deadline, f"the healthcheck never passed\n{logs()}"
+            assert sproc.popen.poll() is None, self.logs()
+            assert time.monotonic() < deadline, f"the healthcheck never passed\n{self.logs()}"
             time.sleep(0.5)
-        # healthy: the service has written each robot's login, private to its folder
-        folder = Path(senv["MRCUSSP_STARTUP_CREDENTIALS_DIR"])
-        files = {}
+        return sproc
+
+    def logins(self, mission: dict[str, Any]) -> dict[str, Any]:
+        """The startup mission's login files the service wrote, checked private."""
+        from schemas.missions import ZenohCredential
+
+        folder = Path(self.env_of(self.service)["MRCUSSP_STARTUP_CREDENTIALS_DIR"])
+        out = {}
         for robot in (f"r{i}" for i in range(mission["robots"])):
             f = folder / robot / "credentials.json"
-            assert f.is_file(), f"{f} not written\n{logs()}"
+            assert f.is_file(), f"{f} not written\n{self.logs()}"
             assert f.stat().st_mode & 0o777 == 0o600 and f.parent.stat().st_mode & 0o777 == 0o700
             cred = ZenohCredential.model_validate_json(f.read_bytes())
             assert (cred.mission, cred.robot) == (mission["id"], robot)
-            files[robot] = cred
+            out[robot] = cred
+        return out
+
+
+@pytest.mark.timeout(300)
+def test_the_containers_commands_complete_a_mission_on_loopback(tmp_path, clean_env):
+    h = Rehearsal(tmp_path)
+    instrs, svcs, service = h.instrs, h.svcs, h.service
+    procs, start, logs, endpoint = h.procs, h.start, h.logs, h.endpoint
+    mrcussp = _mrcussp()
+    mission = json.loads(environment(service)["MRCUSSP_STARTUP_MISSION"])
+    fleet = Fleet(tmp_path, http_port=h.hport)  # only its HTTP helpers: it starts nothing
+    try:
+        assert h.env_of(service)["MRCUSSP_ZENOH_LISTEN"] == endpoint
+        sproc = h.start_service()
+        # healthy: the service has written each robot's login, private to its folder
+        files = h.logins(mission)
+        folder = Path(h.env_of(service)["MRCUSSP_STARTUP_CREDENTIALS_DIR"])
         agent_procs = []
         for name, argv in agents(svcs, instrs).items():
-            aenv = env_of(svcs[name])
+            aenv = h.env_of(svcs[name])
             robot = argv[argv.index("--id") + 1]
             assert Path(aenv["MRCUSSP_AGENT_CREDENTIALS"]).parent == folder / robot
             agent_procs.append(start(name, [*mrcussp, *argv[1:]], aenv))
@@ -774,5 +798,31 @@ def test_the_containers_commands_complete_a_mission_on_loopback(tmp_path, clean_
     # nothing is left listening at the hub's address
     with socket.socket() as s:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        s.bind(("127.0.0.1", zport))
+        s.bind(("127.0.0.1", h.zport))
     assert not _session_opens(endpoint)
+
+
+@pytest.mark.timeout(200)
+def test_a_restarted_service_writes_the_same_logins_again(tmp_path, clean_env):
+    """The robots' containers keep their logins across a restart of the service (the
+    mission is unfinished: no robot came), and a login file left by an ended generation is
+    replaced, not trusted."""
+    h = Rehearsal(tmp_path)
+    mission = json.loads(environment(h.service)["MRCUSSP_STARTUP_MISSION"])
+    fleet = Fleet(tmp_path, http_port=h.hport)
+    try:
+        first = h.start_service()
+        before = h.logins(mission)
+        _stop(first)
+        assert first.popen.returncode in (0, -signal.SIGTERM), first.tail()
+        stale = Path(h.env_of(h.service)["MRCUSSP_STARTUP_CREDENTIALS_DIR"]) / "r0"
+        (stale / "credentials.json").write_text("{}")  # a torn or foreign file
+        h.start_service()
+        assert h.logins(mission) == before
+        info = fleet.request("GET", f"/missions/{mission['id']}")
+        assert info["status"] not in ("completed", "undetermined", "failed", "cancelled")
+        assert "startup mission exists" in h.procs[-1].log.read_text()
+    finally:
+        for p in reversed(h.procs):
+            _stop(p)
+    assert not [p.name for p in h.procs if p.killed], h.logs()
