@@ -214,12 +214,17 @@ async def _write_startup_credentials(mgr: MissionManager, settings: Settings, fo
         return
     for robot in m.st.robots:
         cred = mgr.keyring.credential(m.id, robot)
-        where = private_dir(os.path.join(folder, robot))
-        tmp = where / "credentials.json.tmp"
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-        with os.fdopen(fd, "w") as f:
-            f.write(cred.model_dump_json())
-        os.replace(tmp, where / "credentials.json")
+        try:
+            where = private_dir(os.path.join(folder, robot))
+            tmp = where / "credentials.json.tmp"
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            with os.fdopen(fd, "w") as f:
+                f.write(cred.model_dump_json())
+            os.replace(tmp, where / "credentials.json")
+        except OSError as exc:  # the robots could not log in: stop the start-up, say why
+            msg = f"MRCUSSP_STARTUP_CREDENTIALS_DIR {folder!r}: {exc}"
+            log.error(msg)
+            raise RuntimeError(msg) from None
     log.info("startup credentials written", extra={"mission": m.id, "robots": len(m.st.robots)})
 
 
