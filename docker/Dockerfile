@@ -12,8 +12,14 @@
 FROM python:3.11-slim AS builder
 ENV PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1
+# gcc builds the compiled LA* kernel (planner/_kernel/, declared in setup.py) into the wheel;
+# the runtime stage has no compiler and needs none
+# hadolint ignore=DL3008
+RUN apt-get update \
+    && apt-get install -y --no-install-recommends gcc libc6-dev \
+    && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py README.md ./
 COPY planner ./planner
 COPY schemas ./schemas
 COPY service ./service

@@ -382,6 +382,10 @@ def test_the_build_context_holds_what_the_wheel_is_built_from():
     for pkg in packages:
         assert pkg.rstrip("*") in copied, f"package {pkg} is not copied into the build"
     assert pyproject["project"]["readme"] in copied
+    # the compiled LA* kernel: its setup.py and a compiler in the stage that builds the wheel
+    assert "setup.py" in copied, "setup.py declares the kernel: without it the image runs Python"
+    runs = " ".join(i.args for i in instrs if i.name == "RUN")
+    assert "gcc" in runs, "the builder needs gcc to compile planner/_kernel/"
     # what stays out of the context
     for rel in (
         ".venv/bin/python",
