@@ -376,7 +376,8 @@ def test_the_build_context_holds_what_the_wheel_is_built_from():
         paths = [ROOT / src] if (ROOT / src).is_file() else (ROOT / src).rglob("*")
         for p in paths:
             rel = p.relative_to(ROOT).as_posix()
-            if p.is_file() and "__pycache__" not in rel:
+            built = "__pycache__" in rel or rel.endswith(".so")  # local build output
+            if p.is_file() and not built:
                 assert not excluded(rel, rules), f"{rel} is copied but .dockerignore drops it"
     packages = pyproject["tool"]["setuptools"]["packages"]["find"]["include"]
     for pkg in packages:
