@@ -58,8 +58,9 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
+from planner.cbs.node import CTNode
 from planner.errors import InvalidProblem
-from planner.mocbs import DEFAULT_MERGE_THRESHOLD, MoPlanResult, ParetoNode, ParetoSearch, Vec
+from planner.mocbs import DEFAULT_MERGE_THRESHOLD, MoPlanResult, ParetoSearch, Vec
 from planner.problem import MapfProblem
 
 
@@ -79,11 +80,11 @@ class _BranchAndBound(ParetoSearch):
         self.want = k
         self.algorithm = f"bbmocbs-{k}"
 
-    def roots(self, sets: list[list[tuple[Vec, tuple[int, ...]]]]) -> Iterator[ParetoNode]:
+    def root_nodes(self, sets: list[list[tuple[Vec, tuple[int, ...]]]]) -> Iterator[CTNode]:
         if self.want == 1:
             yield self.make([s[0] for s in sets])
         else:  # see the module docstring: one root would lose Pareto-optimality
-            yield from super().roots(sets)
+            yield from super().root_nodes(sets)
 
     def enough(self) -> bool:
         return len(self.sols) >= self.want

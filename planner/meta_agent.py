@@ -20,7 +20,7 @@ import heapq
 from collections.abc import Sequence
 
 from planner.budget import Budget
-from planner.cbs.joint import heuristic_sum, joint_moves, park_options
+from planner.cbs.joint import heuristic_sum, joint_moves, member_options, park_options
 from planner.constraints import AgentConstraints, ConflictTable
 from planner.lastar import CHECK_EVERY, LowLevelEnv, SinglePath
 
@@ -69,6 +69,7 @@ def plan_joint(
         if hs[i][starts[i]] is None:
             return None
     use_table = table.last_time >= 0
+    tab = table if use_table else None
     t_stat = max(max(c.last_time for c in cons), table.last_time) + 1
     horizon = env.horizon if env.horizon is not None else -1
     full = (1 << k) - 1
@@ -109,28 +110,9 @@ def plan_joint(
             env.horizon_hits += 1
             continue
         ct = nt if nt < t_stat else t_stat
-        # per-member options: (cell, packed cost, conflicts with outside agents)
-        options: list[list[tuple[int, int, int]]] = []
-        dead = False
-        for i in range(k):
-            v = pos[i]
-            if mask >> i & 1:
-                options.append([(v, 0, 0)])
-                continue
-            ci = cons[i]
-            hi = hs[i]
-            opts = []
-            for u in (*nbrs[v], v):
-                if hi[u] is None or ci.blocked(v, u, t):
-                    continue
-                c = wait[v] if u == v else move[u]
-                n = table.step_conflicts(v, u, t) if use_table else 0
-                opts.append((u, c, n))
-            if not opts:
-                dead = True
-                break
-            options.append(opts)
-        if dead:
+        # per member: (cell, packed cost, conflicts with outside agents)
+        options = member_options(pos, mask, t, nbrs, move, wait, hs, cons, tab)
+        if options is None:
             continue
         later_nt = (lambda i, nt=nt: later(i, nt)) if use_table else None
         for npos, step, ncon in joint_moves(pos, options):

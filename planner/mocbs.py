@@ -86,28 +86,25 @@ Example
 
 from __future__ import annotations
 
-import heapq
 import itertools
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
-from planner.budget import Budget, BudgetExceeded
-from planner.cbs.conflicts import find_conflicts, split_conflict
-from planner.cbs.pareto import (
-    JointPlan,
-    MoEnv,
-    Vec,
-    pareto_joint,
-    pareto_paths,
-)
+from planner.budget import Budget
+from planner.cbs.conflicts import earliest, find_conflicts, split_conflict
+from planner.cbs.merge import SplitCount, drop_internal, merged_groups
+from planner.cbs.node import ConsList, CTNode, items, push
+from planner.cbs.pareto import JointPlan, MoEnv, Vec, pareto_joint, pareto_paths
+from planner.cbs.result import plan_result
+from planner.cbs.tree import Verdict, best_first
 from planner.constraints import AgentConstraints, Constraint
 from planner.costs import Number
 from planner.errors import InvalidProblem
 from planner.grid import XY
 from planner.meta_agent import GroupIndex
 from planner.problem import MapfProblem
-from planner.result import PlanResult, SearchStats, Status, StopReason
+from planner.result import PlanResult, Status, StopReason
 
 #: merge two (meta-)agents after this many splits between them in the tree; any value keeps
 #: MO-CBS finite (see the module docstring for the measurement behind 16)
@@ -163,58 +160,22 @@ class MoPlanResult:
 
 
 # -- high level ---------------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class ParetoNode:
-    cons: tuple[tuple[Constraint, ...], ...]  #: per agent
-    paths: tuple[tuple[int, ...], ...]
-    vecs: tuple[Vec, ...]  #: per agent
-    total: Vec
-    #: group (meta-agent) of each agent: the smallest member's index
-    groups: tuple[int, ...]
-    #: per agent, for each of its constraints the agent on the other side of the conflict
-    origin: tuple[tuple[int, ...], ...]
-
-
-def first_conflict(
-    paths: Sequence[Sequence[int]], goals: Sequence[int], size: int
-) -> tuple[Constraint, Constraint] | None:
-    """The two constraints that resolve the earliest conflict of ``paths`` (``None``: none).
-
-    Vertex and swap conflicts split into vertex / edge constraints; a robot meeting another
-    one parked at its goal (target conflict) splits into "the parked robot arrives later"
-    (LENGTH) and "the other robot never is there from then on" (RANGE), as in LCBS.
-    """
-    return scan_conflicts(paths, goals, size)[0]
-
-
-def scan_conflicts(
-    paths: Sequence[Sequence[int]], goals: Sequence[int], size: int
-) -> tuple[tuple[Constraint, Constraint] | None, int]:
-    """The split of the earliest conflict (see :func:`first_conflict`) and the conflict count.
-
-    The scan is the CBS family's one (:func:`planner.cbs.conflicts.find_conflicts`); the
-    agents of a meta-agent never conflict (its plan is joint), so no grouping is needed.
-    """
-    k = len(paths)
-    found = find_conflicts(paths, range(k), {g: i for i, g in enumerate(goals)}, size)
-    if not found:
-        return None, 0
-    first = min(found, key=lambda c: c.t)  # the earliest; ties: the scan's order
-    sa, sb = split_conflict(first)
-    return (sa[0], sb[0]), len(found)
-
-
 GroupPlans = list[JointPlan]
+Cons = tuple[tuple[Constraint, ...], ...]  #: per member its constraints, oldest first
 
 
 class ParetoSearch:
-    """The MO-CBS constraint tree: nodes, splits, merging, the loop and the result.
+    """MO-CBS as a strategy of the one constraint-tree loop (:mod:`planner.cbs.tree`).
 
-    A strategy over it overrides ``roots`` (the root nodes), ``enough`` (stop early) and
-    ``solved`` (the status): :mod:`planner.bbmocbs` does so for BB-MO-CBS-k.
+    Its nodes are :class:`planner.cbs.node.CTNode` with costs packed by :class:`MoEnv`
+    (``+`` adds vectors, ``<`` is lexicographic under ``order``), so the OPEN key is the
+    node's packed joint vector. A strategy over it overrides ``root_nodes`` (the roots
+    from the agents' Pareto sets), ``enough`` (stop early) and ``solved`` (the status):
+    :mod:`planner.bbmocbs` does so for BB-MO-CBS-k.
     """
 
     algorithm = "mocbs"
+    node_charge = 1  #: a generated CT node counts as one expansion of the budget
 
     def __init__(
         self,
@@ -238,27 +199,21 @@ class ParetoSearch:
         self.size = problem.grid.size
         self.starts = problem.start_cells
         self.goals = problem.goal_cells
+        self.goal_owner = {g: i for i, g in enumerate(self.goals)}
         self.k = problem.num_agents
-        self.cache: dict[tuple[tuple[int, ...], tuple[tuple[Constraint, ...], ...]], GroupPlans]
-        self.cache = {}
+        self.cache: dict[tuple[tuple[int, ...], Cons], GroupPlans] = {}
         self.group_index = GroupIndex()
-        #: splits so far, in the whole tree, between two groups (by their member tuples)
-        self.splits: dict[tuple[tuple[int, ...], tuple[int, ...]], int] = {}
-        self.seq = itertools.count()
-        self.sols: list[ParetoNode] = []
+        self.splits = SplitCount()  #: splits so far in the whole tree between two groups
+        self.sols: list[CTNode] = []
         self.stats = dict(ct_expanded=0, ct_generated=0, low_level_searches=0, merges=0)
         self.t0 = time.perf_counter()
 
-    def key(self, vec: Vec) -> Vec:
-        return tuple(vec[i] for i in self.order.ranks)
-
+    # -- low level ------------------------------------------------------------------------
     def pareto(self, agent: int, cons: tuple[Constraint, ...]) -> list[tuple[Vec, tuple[int, ...]]]:
         """One agent's Pareto-optimal paths under ``cons`` (cached)."""
         return [(p.vec, p.paths[0]) for p in self.group_pareto((agent,), (cons,))]
 
-    def group_pareto(
-        self, members: tuple[int, ...], cons: tuple[tuple[Constraint, ...], ...]
-    ) -> GroupPlans:
+    def group_pareto(self, members: tuple[int, ...], cons: Cons) -> GroupPlans:
         """A (meta-)agent's Pareto-optimal plans under its members' constraints (cached)."""
         ck = (members, cons)
         hit = self.cache.get(ck)
@@ -287,165 +242,153 @@ class ParetoSearch:
             self.cache[ck] = hit
         return hit
 
-    def filtered(self, vec: Vec) -> bool:
-        return any(weakly_dominates(s.total, vec) for s in self.sols)
+    # -- nodes ----------------------------------------------------------------------------
+    def node(
+        self,
+        cons: tuple[ConsList, ...],
+        paths: tuple[tuple[int, ...], ...],
+        costs: tuple[int, ...],
+        groups: tuple[int, ...],
+    ) -> CTNode:
+        """A CT node; the agents of a meta-agent never conflict (its plan is joint)."""
+        conflicts = find_conflicts(paths, range(self.k), self.goal_owner, self.size)
+        return CTNode(cons, groups, paths, costs, costs, groups, {}, conflicts)
 
-    def push(self, open_: list[tuple[Vec, int, int, ParetoNode]], node: ParetoNode) -> None:
-        """OPEN order: lexicographic vector, then fewest conflicts (still a linear
-        extension of dominance, so every guarantee holds), then FIFO."""
-        self.stats["ct_generated"] += 1
-        self.budget.charge(1)  # a generated CT node counts as one expansion of the budget
-        _, conflicts = scan_conflicts(node.paths, self.goals, self.size)
-        heapq.heappush(open_, (self.key(node.total), conflicts, next(self.seq), node))
+    def make(self, picks: Sequence[tuple[Vec, tuple[int, ...]]]) -> CTNode:
+        """A root: one path per agent, no constraints, every agent its own group."""
+        costs = tuple(self.env.pack(v) for v, _ in picks)
+        paths = tuple(c for _, c in picks)
+        return self.node((None,) * self.k, paths, costs, tuple(range(self.k)))
 
     def replace(
         self,
-        node: ParetoNode,
+        node: CTNode,
         members: tuple[int, ...],
-        cons: tuple[tuple[Constraint, ...], ...],
-        origin: tuple[tuple[int, ...], ...],
+        cons: tuple[ConsList, ...],
         groups: tuple[int, ...],
-    ) -> Iterator[ParetoNode]:
+    ) -> Iterator[CTNode]:
         """One child per Pareto-optimal plan of ``members`` under ``cons`` (not filtered)."""
-        old = [node.vecs[i] for i in members]
-        n = self.cm.n
-        base = tuple(node.total[j] - sum(v[j] for v in old) for j in range(n))
-        for plan in self.group_pareto(members, tuple(cons[i] for i in members)):
-            total = tuple(b + x for b, x in zip(base, plan.vec, strict=True))
+        pack = self.env.pack
+        base = node.total - sum(node.costs[i] for i in members)
+        for plan in self.group_pareto(members, tuple(tuple(items(cons[i])) for i in members)):
+            total = base + pack(plan.vec)
             if self.filtered(total):
                 continue
             paths = list(node.paths)
-            vecs = list(node.vecs)
+            costs = list(node.costs)
             for i, p, v in zip(members, plan.paths, plan.vecs, strict=True):
                 paths[i] = p
-                vecs[i] = v
-            yield ParetoNode(cons, tuple(paths), tuple(vecs), total, groups, origin)
+                costs[i] = pack(v)
+            yield self.node(cons, tuple(paths), tuple(costs), groups)
 
-    def expand(
-        self, node: ParetoNode, split: tuple[Constraint, Constraint]
-    ) -> Iterator[ParetoNode]:
-        """Split ``node`` on ``split`` or, past the merge threshold, merge its two groups."""
-        ga, gb = node.groups[split[0].agent], node.groups[split[1].agent]
-        assert ga != gb, "a meta-agent's plan is internally conflict-free"
-        pair = (
-            self.group_index.members(node.groups, min(ga, gb)),
-            self.group_index.members(node.groups, max(ga, gb)),
-        )
-        seen = self.splits.get(pair, 0)
-        if seen + 1 < self.merge_threshold:
-            self.splits[pair] = seen + 1
-            for con, other in zip(split, (split[1].agent, split[0].agent), strict=True):
-                a = con.agent
-                cons, origin = list(node.cons), list(node.origin)
-                cons[a] = (*cons[a], con)
-                origin[a] = (*origin[a], other)
-                members = self.group_index.members(node.groups, node.groups[a])
-                yield from self.replace(node, members, tuple(cons), tuple(origin), node.groups)
-            return
-        self.stats["merges"] += 1
-        new = min(ga, gb)
-        groups = tuple(new if g in (ga, gb) else g for g in node.groups)
-        members = self.group_index.members(groups, new)
-        # MA-CBS: constraints between the merged agents become internal and are dropped (a
-        # plan that satisfies a node's constraints satisfies fewer, so every plan the node
-        # covers is still covered, and the smaller horizon makes merges on different
-        # branches share one joint search)
-        cons, origin = list(node.cons), list(node.origin)
-        for i in members:
-            keep = [j for j, o in enumerate(origin[i]) if groups[o] != new]
-            cons[i] = tuple(cons[i][j] for j in keep)
-            origin[i] = tuple(origin[i][j] for j in keep)
-        yield from self.replace(node, members, tuple(cons), tuple(origin), groups)
+    def filtered(self, total: int) -> bool:
+        """Is ``total`` weakly dominated by a solution's (componentwise, packed)?"""
+        gd = self.env.guard
+        tg = total | gd
+        return any((tg - s.total) & gd == gd for s in self.sols)
 
-    def make(self, picks: Sequence[tuple[Vec, tuple[int, ...]]]) -> ParetoNode:
-        """A root: one path per agent, no constraints, every agent its own group."""
-        vecs = tuple(v for v, _ in picks)
-        total = tuple(sum(v[i] for v in vecs) for i in range(self.cm.n))
-        cons: tuple[tuple[Constraint, ...], ...] = tuple(() for _ in range(self.k))
-        origin: tuple[tuple[int, ...], ...] = tuple(() for _ in range(self.k))
-        paths = tuple(c for _, c in picks)
-        return ParetoNode(cons, paths, vecs, total, tuple(range(self.k)), origin)
+    # -- the strategy ---------------------------------------------------------------------
+    def roots(self) -> Iterable[CTNode]:
+        sets = [self.pareto(i, ()) for i in range(self.k)]
+        if any(not s for s in sets):
+            return ()
+        return self.root_nodes(sets)
 
-    def roots(self, sets: list[list[tuple[Vec, tuple[int, ...]]]]) -> Iterator[ParetoNode]:
+    def root_nodes(self, sets: list[list[tuple[Vec, tuple[int, ...]]]]) -> Iterator[CTNode]:
+        """MO-CBS: one root per combination of the agents' Pareto-optimal paths."""
         for combo in itertools.product(*sets):
             yield self.make(combo)
 
-    def run(self) -> MoPlanResult:
-        try:
-            complete = self.search()
-            reason = StopReason.SOLVED if self.sols else StopReason.EXHAUSTED
-        except BudgetExceeded as exc:
-            complete = False
-            reason = exc.reason
-        return self.result(complete, reason)
+    def key(self, node: CTNode) -> int:
+        return node.total
 
-    def search(self) -> bool:
-        """Run to completion; True when the frontier found is the whole one."""
-        sets = [self.pareto(i, ()) for i in range(self.k)]
-        if any(not s for s in sets):
-            return True
-        open_: list[tuple[Vec, int, int, ParetoNode]] = []
-        for r in self.roots(sets):
-            self.push(open_, r)
-        while open_:
-            _, _, _, node = heapq.heappop(open_)
-            self.stats["ct_expanded"] += 1
-            self.budget.check()
-            if self.filtered(node.total):
-                continue
-            split = first_conflict(node.paths, self.goals, self.size)
-            if split is None:
-                self.sols.append(node)
-                if self.enough():
-                    return False
-                continue
-            for kid in self.expand(node, split):
-                self.push(open_, kid)
-        return True
+    def pruned(self, node: CTNode) -> bool:
+        return self.filtered(node.total)
+
+    def conflict_free(self, node: CTNode) -> None:
+        self.sols.append(node)
+
+    def finished(self) -> bool:
+        return self.enough()
+
+    def evaluate(self, node: CTNode, key: int) -> Verdict:
+        return Verdict.SPLIT
+
+    def release(self, node: CTNode) -> None:
+        pass
+
+    def expand(self, node: CTNode) -> Iterator[CTNode]:
+        """Split ``node``'s earliest conflict or, past the merge threshold, merge its groups."""
+        sa, sb = split_conflict(earliest(node.conflicts))
+        split = (sa[0], sb[0])
+        ga, gb = node.groups[split[0].agent], node.groups[split[1].agent]
+        assert ga != gb, "a meta-agent's plan is internally conflict-free"
+        seen = self.splits.bump(
+            self.group_index.members(node.groups, ga), self.group_index.members(node.groups, gb)
+        )
+        if seen < self.merge_threshold:
+            for con in split:
+                a = con.agent
+                cons = list(node.cons)
+                cons[a] = push(cons[a], (con,))
+                members = self.group_index.members(node.groups, node.groups[a])
+                yield from self.replace(node, members, tuple(cons), node.groups)
+            return
+        self.stats["merges"] += 1
+        new, groups = merged_groups(node.groups, ga, gb)
+        members = self.group_index.members(groups, new)
+        # the merge rule of the family (planner.cbs.merge): the constraints between the
+        # merged agents become internal and are dropped (a plan that satisfies a node's
+        # constraints satisfies fewer, so every plan the node covers is still covered, and
+        # the smaller horizon makes merges on different branches share one joint search)
+        cons = list(node.cons)
+        drop_internal(cons, None, members)
+        yield from self.replace(node, members, tuple(cons), groups)
 
     def enough(self) -> bool:
         """Stop early (BB-MO-CBS-k: after k solutions)."""
         return False
 
-    def entry(self, node: ParetoNode) -> FrontierEntry:
-        grid = self.problem.grid
+    # -- result ---------------------------------------------------------------------------
+    def run(self) -> MoPlanResult:
+        stop = best_first(self)
+        reason = stop.reason  # a budget's, or else whether a solution was found
+        if reason in (StopReason.SOLVED, StopReason.EXHAUSTED):
+            reason = StopReason.SOLVED if self.sols else StopReason.EXHAUSTED
+        return self.result(stop.exhausted, reason)
+
+    def entry(self, node: CTNode) -> FrontierEntry:
+        grid, cm, unpack = self.problem.grid, self.cm, self.env.unpack
         return FrontierEntry(
-            total=self.cm.to_units(node.total),
-            costs=tuple(self.cm.to_units(v) for v in node.vecs),
+            total=cm.to_units(unpack(node.total)),
+            costs=tuple(cm.to_units(unpack(c)) for c in node.costs),
             paths=tuple(tuple(grid.xy(c) for c in p) for p in node.paths),
         )
 
     def result(self, complete: bool, reason: StopReason) -> MoPlanResult:
-        stats = SearchStats(
-            seconds=time.perf_counter() - self.t0,
-            low_level_expansions=self.budget.expansions,
-            **self.stats,
-        )
-        common = dict(
-            reason=reason,
+        entries = tuple(self.entry(s) for s in self.sols)
+        best = min(self.sols, key=lambda s: s.total, default=None)
+        solved = best is not None and self.solved(complete)
+        if solved:
+            status = Status.OPTIMAL
+        else:
+            status = Status.INFEASIBLE if complete else Status.TIMEOUT
+        unpack = self.env.unpack
+        res = plan_result(
+            self.problem,
+            status,
+            reason,
             order=self.order.ranks,
-            objective_names=self.cm.names,
-            stats=stats,
-            algorithm=self.algorithm,
+            budget=self.budget,
+            stats=self.stats,
+            t0=self.t0,
             horizon=self.env.horizon,
             horizon_limited=self.env.horizon_hits > 0,
+            algorithm=self.algorithm,
+            paths=best.paths if solved and best else None,
+            vecs=[unpack(c) for c in best.costs] if solved and best else (),
+            lower_bound=unpack(best.total) if solved and best else None,
         )
-        entries = tuple(self.entry(s) for s in self.sols)
-        best = min(self.sols, key=lambda s: self.key(s.total), default=None)
-        if best is not None and self.solved(complete):
-            e = self.entry(best)
-            res = PlanResult(
-                status=Status.OPTIMAL,
-                paths=e.paths,
-                costs=e.costs,
-                total=e.total,
-                lower_bound=e.total,
-                **common,  # type: ignore[arg-type]
-            )
-        elif complete:
-            res = PlanResult(status=Status.INFEASIBLE, **common)  # type: ignore[arg-type]
-        else:
-            res = PlanResult(status=Status.TIMEOUT, **common)  # type: ignore[arg-type]
         return MoPlanResult(res, entries, complete)
 
     def solved(self, complete: bool) -> bool:

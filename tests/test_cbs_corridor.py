@@ -8,8 +8,9 @@ from hypothesis import strategies as st
 
 from planner import CostModel, Grid, MapfProblem, Objective
 from planner.cbs.corridor import CorridorIndex
+from planner.cbs.lex import LexSearch
 from planner.constraints import Kind
-from planner.lcbs import LcbsConfig, _Solver
+from planner.lcbs import LcbsConfig
 from tests.oracle import assert_oracle_optimum
 
 LIMIT = 120.0
@@ -87,7 +88,7 @@ def corridor_instances(draw):
 @given(corridor_instances())
 def test_lcbs_with_corridor_splits_equals_bruteforce_optimum(inst):
     problem, order = inst
-    solver = _Solver(problem, order, LIMIT, None, LcbsConfig())
+    solver = LexSearch(problem, order, LIMIT, None, LcbsConfig())
     res = solver.run()
     assert_oracle_optimum(problem, order, res)
 
@@ -100,7 +101,7 @@ def test_corridor_splits_happen_on_the_strategy():
     @given(corridor_instances())
     def probe(inst):
         problem, order = inst
-        solver = _Solver(problem, order, LIMIT, None, LcbsConfig())
+        solver = LexSearch(problem, order, LIMIT, None, LcbsConfig())
         solver.run()
         hits.append(solver.corridor_splits > 0)
 

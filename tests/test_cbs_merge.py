@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from hypothesis import given, settings
 
+from planner.cbs.node import without
 from planner.constraints import Constraint, Kind
-from planner.lcbs import LcbsConfig, _without, lcbs
+from planner.lcbs import LcbsConfig, lcbs
 from tests.instances import small_instances
 from tests.oracle import assert_oracle_optimum
 
@@ -25,9 +26,9 @@ def test_without_drops_exactly_the_constraints_against_members():
     c2 = Constraint(Kind.VERTEX, 0, 2, 6, other=2)
     c3 = Constraint(Kind.EDGE, 0, 3, 7, 8, other=1)
     cl = (c1, (c2, (c3, None)))
-    kept = _without(cl, {0, 1})
+    kept = without(cl, {0, 1})
     assert _items(kept) == [c2]
-    assert _without(cl, {0, 3}) is cl  # nothing to drop: the same list, the same id
+    assert without(cl, {0, 3}) is cl  # nothing to drop: the same list, the same id
 
 
 @settings(max_examples=30, deadline=None)

@@ -16,10 +16,12 @@ from hypothesis import assume, event, given, settings
 from hypothesis import strategies as st
 
 from planner import CostModel, Grid, MapfProblem, Objective, lcbs
+from planner.cbs.conflicts import Conflict
+from planner.cbs.rectangle import rectangle_split
 from planner.constraints import Kind
 from tests.oracle import assert_oracle_optimum
 
-L = sys.modules["planner.lcbs"]
+L = sys.modules["planner.cbs.lex_eval"]
 
 
 def _monotone_routes(a: tuple[int, int], b: tuple[int, int]) -> list[list[tuple[int, int]]]:
@@ -65,13 +67,12 @@ def test_paths_violating_both_barriers_always_collide(case):
     t = abs(v[0] - sa[0]) + abs(v[1] - sa[1])
     grid = Grid(np.ones((h, w), dtype=bool))
     problem = MapfProblem(grid, CostModel.unit(grid), (sa, sb), (ga, gb))
-    solver = L._Solver(problem, None, None, None, L.LcbsConfig())
     paths = tuple(
         tuple(grid.cell(c) for c in _straight(s, v)[:-1] + _straight(v, g))
         for s, g in ((sa, ga), (sb, gb))
     )
-    node = L._Node((None, None), (0, 1), paths, (0, 0), (0, 0), (0, 1), {}, [])
-    split = solver._rectangle(node, L.Conflict(Kind.VERTEX, 0, 1, t, grid.cell(v)))
+    conflict = Conflict(Kind.VERTEX, 0, 1, t, grid.cell(v))
+    split = rectangle_split(w, problem.start_cells, problem.goal_cells, paths, conflict)
     assume(split is not None)
     starts = (sa, sb)
     for side_a, side_b in itertools.product(split[0], split[1]):
@@ -111,12 +112,12 @@ def _open_instances(draw):
 def test_lcbs_splitting_by_every_rectangle_stays_optimal(inst):
     # take the barrier split whenever one exists, not only when it is the better one
     problem, order = inst
-    saved = L._prefer
-    L._prefer = lambda rect, plain: True
+    saved = L.prefer
+    L.prefer = lambda rect, plain: True
     try:
         res = lcbs(problem, order, time_limit=60)
     finally:
-        L._prefer = saved
+        L.prefer = saved
     assert_oracle_optimum(problem, order, res)
 
 
@@ -162,12 +163,12 @@ def _solve(problem, order, every_rectangle: bool):
     """LCBS; ``every_rectangle`` takes the barrier split whenever one exists (internal)."""
     if not every_rectangle:
         return lcbs(problem, order, time_limit=60)
-    saved = L._prefer
-    L._prefer = lambda rect, plain: True
+    saved = L.prefer
+    L.prefer = lambda rect, plain: True
     try:
         return lcbs(problem, order, time_limit=60)
     finally:
-        L._prefer = saved
+        L.prefer = saved
 
 
 @pytest.mark.parametrize("every_rectangle", [False, True], ids=["default", "every-rectangle"])

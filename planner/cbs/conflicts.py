@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from planner.constraints import Constraint, Kind
+from planner.constraints import Constraint, Kind, Occupancy
 
 Side = tuple[Constraint, ...]  #: the constraints one child adds, all on one agent
 
@@ -109,3 +109,66 @@ def split_conflict(c: Conflict, target_reasoning: bool = True) -> tuple[Side, Si
             (Constraint(Kind.RANGE, b, c.t, c.v, other=a),),
         )
     return vertex
+
+
+def child_conflicts(
+    parent: list[Conflict],
+    paths: Sequence[Sequence[int]],
+    groups: Sequence[int],
+    members: Sequence[int],
+    others: Occupancy,
+    goal_owner: dict[int, int],
+    size: int,
+) -> list[Conflict]:
+    """:func:`find_conflicts` of ``paths``, where only the one group ``members`` changed.
+
+    ``parent`` lists the conflicts before the change (under the old groups) and
+    ``others`` counts every path outside ``members`` (the parent's count of all its
+    paths serves as well: it is only a filter, a superset of where the others are).
+    Conflicts not touching the group carry over; those of the group's new paths are
+    found from the counts, and the agents behind a count are looked up at that time
+    step only. The same set as :func:`find_conflicts`, in another order.
+    """
+    gid = groups[members[0]]
+    changed = set(members)
+    out = [
+        c
+        for c in parent
+        if c.a not in changed and c.b not in changed and groups[c.a] != groups[c.b]
+    ]
+    vertex, edge = others.vertex, others.edge
+    k = len(paths)
+    rest = [j for j in range(k) if groups[j] != gid]
+    owner = goal_owner
+    for b in members:
+        p = paths[b]
+        goal, end = p[-1], len(p) - 1
+        prev = -1
+        for t, v in enumerate(p):
+            pk = owner.get(v, -1)  # as in find_conflicts
+            if pk >= 0 and t < len(paths[pk]) - 1:
+                pk = -1
+            if pk >= 0 and groups[pk] != gid:
+                out.append(Conflict(Kind.RANGE, pk, b, t, v))
+            if t < end and vertex.get(t * size + v, 0) > 0:  # at ``end``: see below
+                for o in rest:
+                    po = paths[o]
+                    if o != pk and t < len(po) and po[t] == v:
+                        out.append(Conflict(Kind.VERTEX, o, b, t, v))
+            if prev >= 0 and prev != v and edge.get(((t - 1) * size + v) * size + prev, 0):
+                for o in rest:
+                    po = paths[o]
+                    if t < len(po) and po[t] == prev and po[t - 1] == v:
+                        out.append(Conflict(Kind.EDGE, o, b, t - 1, prev, v))
+            prev = v
+        for o in rest:  # robots passing b's goal once b is parked there
+            po = paths[o]
+            for t in range(end, len(po)):
+                if po[t] == goal:
+                    out.append(Conflict(Kind.RANGE, b, o, t, goal))
+    return out
+
+
+def earliest(conflicts: Sequence[Conflict]) -> Conflict:
+    """The earliest conflict (ties: the scan's order), MO-CBS's and plain CBS's choice."""
+    return min(conflicts, key=lambda c: c.t)

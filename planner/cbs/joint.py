@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-from planner.constraints import AgentConstraints
+from planner.constraints import AgentConstraints, ConflictTable
 
 #: one member's action: ``(cell, packed cost, conflicts with agents outside the group)``
 Option = tuple[int, int, int]
@@ -84,3 +84,41 @@ def heuristic_sum(hs: Sequence[Sequence[int | None]], pos: tuple[int, ...], mask
             assert hv is not None
             total += hv
     return total
+
+
+def member_options(
+    pos: tuple[int, ...],
+    mask: int,
+    t: int,
+    nbrs: Sequence[Sequence[int]],
+    move: Sequence[int],
+    wait: Sequence[int],
+    hs: Sequence[Sequence[int | None]],
+    cons: Sequence[AgentConstraints],
+    table: ConflictTable | None = None,
+) -> list[list[Option]] | None:
+    """Per member its actions from ``pos`` at ``t`` (``None``: some member has none).
+
+    A parked member stays for free; another one moves to a neighbour or waits, unless a
+    constraint blocks it or the goal is unreachable from there. ``table``: count the
+    conflicts of each action with the agents outside the group (LCBS).
+    """
+    options: list[list[Option]] = []
+    for i, v in enumerate(pos):
+        if mask >> i & 1:
+            options.append([(v, 0, 0)])
+            continue
+        ci, hi = cons[i], hs[i]
+        opts = [
+            (
+                u,
+                wait[v] if u == v else move[u],
+                0 if table is None else table.step_conflicts(v, u, t),
+            )
+            for u in (*nbrs[v], v)
+            if hi[u] is not None and not ci.blocked(v, u, t)
+        ]
+        if not opts:
+            return None
+        options.append(opts)
+    return options

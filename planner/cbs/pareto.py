@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from planner.budget import Budget
-from planner.cbs.joint import heuristic_sum, joint_moves, park_options
+from planner.cbs.joint import heuristic_sum, joint_moves, member_options, park_options
 from planner.constraints import AgentConstraints
 from planner.costs import HEADROOM_BITS, CostModel, LexOrder
 from planner.lastar import CHECK_EVERY, backward_dijkstra
@@ -300,22 +300,8 @@ def pareto_joint(
             pruned = True
             continue
         ct = nt if nt < t_stat else t_stat
-        options: list[list[tuple[int, int, int]]] = []
-        for i in range(k):
-            v = pos[i]
-            if mask >> i & 1:
-                options.append([(v, 0, 0)])
-                continue
-            ci, hi = cons[i], hs[i]
-            opts = [
-                (u, wait[v] if u == v else move[u], 0)
-                for u in (*nbrs[v], v)
-                if hi[u] is not None and not ci.blocked(v, u, t)
-            ]
-            if not opts:
-                break
-            options.append(opts)
-        if len(options) < k:
+        options = member_options(pos, mask, t, nbrs, move, wait, hs, cons)
+        if options is None:
             continue
         for npos, step, _ in joint_moves(pos, options):
             ng = g + step

@@ -1,0 +1,157 @@
+"""LCBS's conflict evaluation: cardinality, symmetry splits and the node's lower bound.
+
+Before a CT node is split, the children of its first ``max_evaluated`` conflicts are
+replanned (ICBS, Boyarski et al. 2015): a side whose cost rises is *cardinal* for it. A
+conflict that is not cardinal may instead be split by barriers (rectangle reasoning,
+:mod:`planner.cbs.rectangle`) or corridor ranges (:mod:`planner.cbs.corridor`) when that
+split ranks higher; both are sound for every cost vector and order (argued there). The
+node's heuristic ``h`` (CBSH) is the sum, over a matching of cardinal conflicts, of the
+cheaper side's bound increase, raised by the pairwise bound (WDG's edge weight, Li et al.
+IJCAI 2019) where the strategy gives one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from planner.cbs.conflicts import Conflict, Side
+from planner.cbs.lex_low import Replan
+from planner.cbs.node import CTNode
+from planner.cbs.rectangle import rectangle_split
+from planner.constraints import Kind
+
+if TYPE_CHECKING:
+    from planner.cbs.lex import LexSearch
+
+#: the bound of a node that contains a pair with no joint plan
+INFEASIBLE_PAIR = -1
+
+
+@dataclass(frozen=True)
+class Eval:
+    """Both children of one split of ``conflict`` and what they cost."""
+
+    conflict: Conflict
+    cons: tuple[Side, Side]
+    plans: tuple[Replan | None, Replan | None]
+    deltas: tuple[int | None, int | None]  #: cost increase per side; None: side infeasible
+    bounds: tuple[int | None, int | None]  #: lower-bound increase per side (>= 0)
+    rectangle: bool = False  #: split by barriers instead of the conflict's own constraints
+    corridor: bool = False  #: split by corridor ranges (planner.cbs.corridor)
+
+    @property
+    def cardinality(self) -> int:
+        """2 cardinal, 1 semi-cardinal, 0 non-cardinal."""
+        return sum(1 for d in self.deltas if d is None or d > 0)
+
+
+def priority(e: Eval) -> tuple[int, int]:
+    """Most cardinal first; among cardinal ones the costliest to resolve."""
+    card = e.cardinality
+    if card < 2:
+        return (card, 0)
+    return (card, min(d for d in e.deltas if d is not None))
+
+
+def prefer(rect: Eval, plain: Eval) -> bool:
+    """Split by the rectangle's barriers instead of the conflict's own constraints?"""
+    return priority(rect) > priority(plain)
+
+
+def evaluate(s: LexSearch, node: CTNode) -> bool:
+    """Classify conflicts by replanning each side; set the lower bound ``node.h``.
+
+    Returns False when some conflict cannot be resolved on either side.
+    """
+    cfg = s.config
+    evals: list[Eval] = []
+    ordered = sorted(node.conflicts, key=lambda c: (c.t, c.kind is not Kind.RANGE))
+    for c in ordered[: max(1, cfg.max_evaluated)]:
+        e = eval_split(s, node, c, s.split(c))
+        if e is None:
+            return False
+        if cfg.rectangle and e.cardinality < 2:
+            rect = rectangle_split(s.width, s.low.starts, s.low.goals, node.paths, c)
+            if rect is not None:
+                r = eval_split(s, node, c, rect, rectangle=True)
+                if r is None:
+                    return False  # a sound split with both sides empty: no solution
+                if prefer(r, e):
+                    e = r
+        if cfg.corridor and c.kind is not Kind.RANGE:
+            cells = (c.v,) if c.kind is Kind.VERTEX else (c.u, c.v)
+            starts = s.low.starts
+            cor = s.corridors.split(
+                c.a, c.b, cells, (starts[c.a], starts[c.b]), (node.paths[c.a], node.paths[c.b])
+            )
+            if cor is not None:
+                r = eval_split(s, node, c, cor, corridor=True)
+                if r is None:
+                    return False  # a sound split with both sides empty: no solution
+                if priority(r) >= priority(e):
+                    e = r
+        evals.append(e)
+    node.evals = evals
+    if cfg.heuristic:
+        h = matching_bound(s, node, evals)
+        if h == INFEASIBLE_PAIR:
+            return False
+        node.h = h
+    return True
+
+
+def eval_split(
+    s: LexSearch,
+    node: CTNode,
+    c: Conflict,
+    cons: tuple[Side, Side],
+    rectangle: bool = False,
+    corridor: bool = False,
+) -> Eval | None:
+    """Both children of splitting ``c`` by ``cons``; ``None`` when both are empty."""
+    plans = (s.low.replan(node, cons[0]), s.low.replan(node, cons[1]))
+    if plans[0] is None and plans[1] is None:
+        return None
+    deltas: list[int | None] = []
+    bounds: list[int | None] = []
+    for p in plans:
+        if p is None:
+            deltas.append(None)
+            bounds.append(None)
+        else:  # p.members is the replanned group, the same in the node
+            deltas.append(p.cost - sum(node.costs[i] for i in p.members))
+            bounds.append(p.lb - sum(node.lbs[i] for i in p.members))
+    return Eval(c, cons, plans, (deltas[0], deltas[1]), (bounds[0], bounds[1]), rectangle, corridor)
+
+
+def matching_bound(s: LexSearch, node: CTNode, evals: list[Eval]) -> int:
+    """Sum over a matching of cardinal conflicts of the cheaper side's increase.
+
+    Each conflict of the matching forces one of its two groups to pay at least that
+    side's increase; the groups of a matching are disjoint, so the increases add up.
+    """
+    cands = []
+    for e in evals:
+        if e.cardinality < 2:
+            continue
+        d = [x for x in e.bounds if x is not None]
+        a, b = e.conflict.a, e.conflict.b
+        w = max(0, min(d))
+        if s.config.pairwise and node.groups[a] == a and node.groups[b] == b:
+            pw = s.pair_increase(node, a, b)
+            if pw is None:
+                return INFEASIBLE_PAIR
+            w = max(w, pw)
+        if w > 0:
+            cands.append((w, node.groups[a], node.groups[b]))
+    cands.sort(key=lambda x: -x[0])
+    used: set[int] = set()
+    h = 0
+    for w, ga, gb in cands:
+        if ga in used or gb in used:
+            continue
+        used.add(ga)
+        used.add(gb)
+        h += w
+    return h

@@ -1,0 +1,128 @@
+"""LCBS's configuration: the tuning knobs and where the low level ranks conflicts.
+
+Kept apart from the search (:mod:`planner.cbs.lex`) so that the strategy and its entry
+point (:mod:`planner.lcbs`, which re-exports these names) share one definition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+from planner.lastar import LowLevelEnv
+from planner.problem import MapfProblem
+
+
+class ConflictRank(Enum):
+    """Where the low level ranks conflicts with the other agents' paths.
+
+    ``EXACT``: they only break ties between paths of equal cost. ``RELAXED``: above the last
+    tier of the order (module docstring); it pays where that tier is zero on most cells,
+    so relaxed paths seldom cost more, and loses where every move costs something in it
+    (random 1-5 layers: more CT nodes, see docs/benchmarks.md). ``AUTO``: ``RELAXED`` when
+    the last tier is zero on at least half of the free cells, else ``EXACT``.
+    """
+
+    EXACT = "exact"
+    RELAXED = "relaxed"
+    AUTO = "auto"
+
+
+#: AUTO relaxes when at least this share of free cells costs nothing in the last tier
+AUTO_FREE_SHARE = 0.5
+
+
+@dataclass(frozen=True)
+class LcbsConfig:
+    """Tuning knobs; the defaults are what ``bench/`` measured best.
+
+    :meth:`plain` is the paper's plain LCBS (Alg. 4 with LA*, first conflict, none of the
+    later speed-ups), the baseline every technique is measured against.
+    """
+
+    #: on zero-cost plateaus of the leading objective, merge two (meta-)agents after this
+    #: many splits between them on one branch (any finite value keeps LCBS finite; 5
+    #: measured best over the paper domains and the small plateau instances of the tests)
+    merge_threshold: int = 5
+    #: with strictly positive leading costs (module docstring, *Termination*) the per-branch
+    #: count is not needed and not used; instead a pair of member sets is merged once it has
+    #: been split this many times over the whole tree (MA-CBS's global count), only so that
+    #: an unsolvable instance is proved (``None``: never merge; it then runs to the budget)
+    tree_merge_threshold: int | None = 1024
+    #: with strictly positive leading costs: after this many splits of a pair over the
+    #: whole tree, check once whether the pair alone has a joint plan (module docstring)
+    pair_check_threshold: int | None = 64
+    #: CBSH-style lower bound from a matching of cardinal conflicts
+    heuristic: bool = True
+    bypass: bool = True
+    target_reasoning: bool = True
+    #: conflicts per node whose children are evaluated (for cardinality and the bound)
+    max_evaluated: int = 64
+    #: weighted pairwise dependency bound (Li et al. IJCAI 2019): solve a conflicting pair
+    #: alone with a small CBS and use its exact joint increase (or that CBS's lower bound)
+    pairwise: bool = True
+    #: low-level expansion budget of each pairwise sub-search
+    pairwise_expansions: int = 2_000
+    #: stop starting new pairwise sub-searches once they have used this share of all
+    #: low-level expansions (their cached bounds still count): where the bound does not
+    #: cut the tree, it no longer costs more than the search it is meant to shorten
+    pairwise_share: float = 0.25
+    #: rectangle reasoning (barrier constraints, Li et al. AAAI 2019; see _rectangle)
+    rectangle: bool = True
+    #: corridor reasoning (range-like vertex constraints, Li et al. ICAPS 2020; see
+    #: planner.cbs.corridor)
+    corridor: bool = True
+    #: where conflict avoidance ranks in the low level (see ConflictRank)
+    conflict_rank: ConflictRank = ConflictRank.AUTO
+    horizon: int | None = None
+
+    @classmethod
+    def plain(cls, horizon: int | None = None) -> LcbsConfig:
+        """Plain LCBS (paper Alg. 4): LA* low level, split the first conflict.
+
+        No cardinal prioritisation (one conflict evaluated: the earliest), no lower bound,
+        no bypass, no target or rectangle reasoning, conflicts only as exact ties in LA*.
+        Merging stays only where termination needs it: on zero-cost plateaus of the
+        leading objective (``merge_threshold``), and with strictly positive leading costs
+        only as the proof of an unsolvable instance (``tree_merge_threshold``, high).
+
+        >>> LcbsConfig.plain().max_evaluated, LcbsConfig.plain().heuristic
+        (1, False)
+        """
+        return cls(
+            tree_merge_threshold=PLAIN_TREE_MERGE,
+            heuristic=False,
+            bypass=False,
+            target_reasoning=False,
+            max_evaluated=1,
+            pairwise=False,
+            rectangle=False,
+            corridor=False,
+            conflict_rank=ConflictRank.EXACT,
+            horizon=horizon,
+        )
+
+
+#: plain LCBS's whole-tree merge threshold (see ``LcbsConfig``)
+PLAIN_TREE_MERGE = 1024
+
+
+def positive_lead(problem: MapfProblem, lead: int) -> bool:
+    """Does every move and every wait on a free cell cost something in objective ``lead``?"""
+    cm = problem.costs
+    move, wait = cm.move[lead], cm.wait[lead]
+    free = [c for c, ok in enumerate(problem.grid.passable.ravel()) if ok]
+    return all(move[c] > 0 and wait[c] > 0 for c in free)
+
+
+def relaxes(rank: ConflictRank, env: LowLevelEnv, problem: MapfProblem) -> bool:
+    """Does ``rank`` relax the low level on this problem (see :class:`ConflictRank`)?"""
+    if rank is ConflictRank.EXACT or not env.can_relax:
+        return False
+    if rank is ConflictRank.RELAXED:
+        return True
+    free = [c for c, ok in enumerate(problem.grid.passable.ravel()) if ok]
+    if not free:
+        return False
+    zero = sum(1 for c in free if env.last_tier(env.packing.move[c]) == 0)
+    return zero >= AUTO_FREE_SHARE * len(free)

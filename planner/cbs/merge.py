@@ -1,0 +1,79 @@
+"""The merge rule of the CBS family: meta-agents (MA-CBS, Sharon et al. 2012).
+
+Two (meta-)agents that keep conflicting become one group planned jointly. Every member
+of the CBS family merges the same way:
+
+* the groups' split count: :class:`SplitCount` over the whole tree, keyed by the two
+  groups' member tuples (MA-CBS's conflict matrix); LCBS adds a per-branch count on
+  zero-cost plateaus (``CTNode.pairs``, :func:`merged_pairs`);
+* the new grouping: :func:`merged_groups`, the group id being the smallest member;
+* the constraints between the members become internal and are dropped
+  (:func:`drop_internal`): the node's space only grows, so its cost stays a lower bound
+  of it and every solution it held stays in it; the joint low level keeps the members
+  apart itself.
+
+>>> merged_groups((0, 1, 2, 1), 1, 2)
+(1, (0, 1, 1, 1))
+>>> merged_pairs({(0, 1): 2, (0, 2): 3, (1, 2): 4}, 1, 2, 1)
+{(0, 1): 5}
+"""
+
+from __future__ import annotations
+
+import itertools
+
+from planner.cbs.node import ConsList, without
+
+Members = tuple[int, ...]
+
+
+class SplitCount:
+    """Splits so far over the whole tree between two groups, by their member tuples."""
+
+    __slots__ = ("_seen",)
+
+    def __init__(self) -> None:
+        self._seen: dict[tuple[Members, Members], int] = {}
+
+    def bump(self, ma: Members, mb: Members) -> int:
+        """Count one more split of ``ma`` against ``mb``; the count including it."""
+        key = (ma, mb) if ma < mb else (mb, ma)
+        seen = self._seen.get(key, 0) + 1
+        self._seen[key] = seen
+        return seen
+
+
+def merged_groups(groups: tuple[int, ...], ga: int, gb: int) -> tuple[int, tuple[int, ...]]:
+    """The id of ``ga`` merged with ``gb``, and the grouping after the merge."""
+    new = min(ga, gb)
+    return new, tuple(new if g in (ga, gb) else g for g in groups)
+
+
+def merged_pairs(
+    pairs: dict[tuple[int, int], int], ga: int, gb: int, new: int
+) -> dict[tuple[int, int], int]:
+    """Per-branch split counts after merging ``ga`` and ``gb`` into ``new`` (summed)."""
+    out: dict[tuple[int, int], int] = {}
+    for (x, y), n in pairs.items():
+        x2 = new if x in (ga, gb) else x
+        y2 = new if y in (ga, gb) else y
+        if x2 != y2:
+            key = (min(x2, y2), max(x2, y2))
+            out[key] = out.get(key, 0) + n
+    return out
+
+
+def drop_internal(
+    cons: list[ConsList],
+    cids: list[int] | None,
+    members: Members,
+    fresh: itertools.count[int] | None = None,
+) -> None:
+    """Drop, in place, the constraints between ``members`` (a new id for each changed list)."""
+    inside = set(members)
+    for i in members:
+        kept = without(cons[i], inside)
+        if kept is not cons[i]:
+            cons[i] = kept
+            if cids is not None and fresh is not None:
+                cids[i] = next(fresh)
