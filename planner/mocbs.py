@@ -96,7 +96,7 @@ from planner.cbs.conflicts import earliest, find_conflicts, split_conflict
 from planner.cbs.merge import SplitCount, drop_internal, merged_groups
 from planner.cbs.node import ConsList, CTNode, items, push
 from planner.cbs.pareto import JointPlan, MoEnv, Vec, pareto_joint, pareto_paths
-from planner.cbs.result import plan_result
+from planner.cbs.result import counters, plan_result
 from planner.cbs.tree import Verdict, best_first
 from planner.constraints import AgentConstraints, Constraint
 from planner.costs import Number
@@ -205,7 +205,7 @@ class ParetoSearch:
         self.group_index = GroupIndex()
         self.splits = SplitCount()  #: splits so far in the whole tree between two groups
         self.sols: list[CTNode] = []
-        self.stats = dict(ct_expanded=0, ct_generated=0, low_level_searches=0, merges=0)
+        self.stats = counters()
         self.t0 = time.perf_counter()
 
     # -- low level ------------------------------------------------------------------------
@@ -368,27 +368,14 @@ class ParetoSearch:
     def result(self, complete: bool, reason: StopReason) -> MoPlanResult:
         entries = tuple(self.entry(s) for s in self.sols)
         best = min(self.sols, key=lambda s: s.total, default=None)
-        solved = best is not None and self.solved(complete)
-        if solved:
-            status = Status.OPTIMAL
+        unpack = self.env.unpack
+        if best is not None and self.solved(complete):
+            res = plan_result(
+                self, Status.OPTIMAL, reason, self.algorithm, unpack, best, best.total
+            )
         else:
             status = Status.INFEASIBLE if complete else Status.TIMEOUT
-        unpack = self.env.unpack
-        res = plan_result(
-            self.problem,
-            status,
-            reason,
-            order=self.order.ranks,
-            budget=self.budget,
-            stats=self.stats,
-            t0=self.t0,
-            horizon=self.env.horizon,
-            horizon_limited=self.env.horizon_hits > 0,
-            algorithm=self.algorithm,
-            paths=best.paths if solved and best else None,
-            vecs=[unpack(c) for c in best.costs] if solved and best else (),
-            lower_bound=unpack(best.total) if solved and best else None,
-        )
+            res = plan_result(self, status, reason, self.algorithm, unpack)
         return MoPlanResult(res, entries, complete)
 
     def solved(self, complete: bool) -> bool:

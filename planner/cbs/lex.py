@@ -20,7 +20,7 @@ from planner.cbs.lex_low import LexLowLevel, Replan
 from planner.cbs.lexconfig import ConflictRank, LcbsConfig, positive_lead, relaxes
 from planner.cbs.merge import SplitCount, drop_internal, merged_groups, merged_pairs
 from planner.cbs.node import ConsList, CTNode, push, relabel
-from planner.cbs.result import plan_result
+from planner.cbs.result import counters, plan_result
 from planner.cbs.tree import Stop, Unsolvable, Verdict, best_first
 from planner.constraints import EMPTY_TABLE, AgentConstraints, ConflictTable, Kind, Occupancy
 from planner.errors import InvalidProblem
@@ -76,19 +76,7 @@ class LexSearch:
         self.corridors = CorridorIndex(problem.grid)
         #: kept apart from ``stats``: SearchStats mirrors the response schema's fields
         self.corridor_splits = 0
-        self.stats = dict(
-            ct_expanded=0,
-            ct_generated=0,
-            low_level_searches=0,
-            bypasses=0,
-            merges=0,
-            rectangle_splits=0,
-            bound_searches=0,
-            settled_nodes=0,
-            cardinal_conflicts=0,
-            semi_cardinal_conflicts=0,
-            target_conflicts=0,
-        )
+        self.stats = counters()
         self.low = LexLowLevel(problem, env, self.budget, self.relax, self.stats)
         self.solution: CTNode | None = None
         self.t0 = time.perf_counter()
@@ -341,19 +329,4 @@ class LexSearch:
         node: CTNode | None = None,
         bound: int | None = None,
     ) -> PlanResult:
-        pk = self.env.packing
-        return plan_result(
-            self.problem,
-            status,
-            reason,
-            order=self.order.ranks,
-            budget=self.budget,
-            stats=self.stats,
-            t0=self.t0,
-            horizon=self.config.horizon,
-            horizon_limited=self.env.horizon_hits > 0,
-            algorithm="lcbs",
-            paths=None if node is None else node.paths,
-            vecs=() if node is None else [pk.unpack(c) for c in node.costs],
-            lower_bound=None if bound is None else pk.unpack(bound),
-        )
+        return plan_result(self, status, reason, "lcbs", self.env.packing.unpack, node, bound)
