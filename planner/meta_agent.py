@@ -27,30 +27,6 @@ from planner.lastar import CHECK_EVERY, LowLevelEnv, SinglePath
 JointKey = tuple[int, tuple[int, ...], int]
 
 
-class GroupIndex:
-    """Members of each group of a grouping ``groups`` (agent -> group id), cached.
-
-    A CT node stores its grouping as a tuple; many nodes share one, so the member lists
-    are built once per distinct grouping.
-    """
-
-    __slots__ = ("_tables",)
-
-    def __init__(self) -> None:
-        self._tables: dict[tuple[int, ...], dict[int, tuple[int, ...]]] = {}
-
-    def members(self, groups: tuple[int, ...], gid: int) -> tuple[int, ...]:
-        """The agents (ascending) whose group in ``groups`` is ``gid``."""
-        table = self._tables.get(groups)
-        if table is None:
-            acc: dict[int, list[int]] = {}
-            for i, g in enumerate(groups):
-                acc.setdefault(g, []).append(i)
-            table = {g: tuple(m) for g, m in acc.items()}
-            self._tables[groups] = table
-        return table[gid]
-
-
 def plan_joint(
     env: LowLevelEnv,
     starts: Sequence[int],

@@ -93,7 +93,7 @@ from dataclasses import dataclass
 
 from planner.budget import Budget
 from planner.cbs.conflicts import earliest, find_conflicts, split_conflict
-from planner.cbs.merge import SplitCount, drop_internal, merged_groups
+from planner.cbs.merge import GroupIndex, SplitCount, drop_internal, merged_groups
 from planner.cbs.node import ConsList, CTNode, items, push
 from planner.cbs.pareto import JointPlan, MoEnv, Vec, pareto_joint, pareto_paths
 from planner.cbs.result import counters, plan_result
@@ -102,7 +102,6 @@ from planner.constraints import AgentConstraints, Constraint
 from planner.costs import Number
 from planner.errors import InvalidProblem
 from planner.grid import XY
-from planner.meta_agent import GroupIndex
 from planner.problem import MapfProblem
 from planner.result import PlanResult, Status, StopReason
 

@@ -13,16 +13,15 @@ IJCAI 2019) where the strategy gives one.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from planner.cbs.conflicts import Conflict, Side
-from planner.cbs.lex_low import Replan
+from planner.cbs.corridor import CorridorIndex
+from planner.cbs.lex_low import LexLowLevel, Replan
+from planner.cbs.lexconfig import LcbsConfig
 from planner.cbs.node import CTNode
 from planner.cbs.rectangle import rectangle_split
 from planner.constraints import Kind
-
-if TYPE_CHECKING:
-    from planner.cbs.lex import LexSearch
 
 #: the bound of a node that contains a pair with no joint plan
 INFEASIBLE_PAIR = -1
@@ -44,6 +43,18 @@ class Eval:
     def cardinality(self) -> int:
         """2 cardinal, 1 semi-cardinal, 0 non-cardinal."""
         return sum(1 for d in self.deltas if d is None or d > 0)
+
+
+class LexSearch(Protocol):
+    """What the evaluation needs of the LCBS strategy (:class:`planner.cbs.lex.LexSearch`)."""
+
+    config: LcbsConfig
+    low: LexLowLevel
+    width: int  #: the grid's
+    corridors: CorridorIndex
+
+    def split(self, c: Conflict) -> tuple[Side, Side]: ...
+    def pair_increase(self, node: CTNode, a: int, b: int) -> int | None: ...
 
 
 def priority(e: Eval) -> tuple[int, int]:

@@ -20,10 +20,11 @@ from dataclasses import dataclass
 
 from planner.budget import Budget
 from planner.cbs.conflicts import Conflict, Side, child_conflicts, find_conflicts
+from planner.cbs.merge import GroupIndex
 from planner.cbs.node import ConsList, CTNode, items, push
 from planner.constraints import EMPTY_TABLE, AgentConstraints, ConflictTable, Occupancy
 from planner.lastar import LowLevelEnv, SinglePath, plan_single
-from planner.meta_agent import GroupIndex, path_cost, plan_joint
+from planner.meta_agent import path_cost, plan_joint
 from planner.problem import MapfProblem
 
 #: how many recently expanded CT nodes keep their vertex/edge counts for their children

@@ -1,7 +1,8 @@
 """The merge rule of the CBS family: meta-agents (MA-CBS, Sharon et al. 2012).
 
-Two (meta-)agents that keep conflicting become one group planned jointly. Every member
-of the CBS family merges the same way:
+Two (meta-)agents that keep conflicting become one group planned jointly. A node's
+grouping is a tuple (agent -> group id, the smallest member); :class:`GroupIndex` caches
+each grouping's member lists. Every member of the CBS family merges the same way:
 
 * the groups' split count: :class:`SplitCount` over the whole tree, keyed by the two
   groups' member tuples (MA-CBS's conflict matrix); LCBS adds a per-branch count on
@@ -25,6 +26,30 @@ import itertools
 from planner.cbs.node import ConsList, without
 
 Members = tuple[int, ...]
+
+
+class GroupIndex:
+    """Members of each group of a grouping ``groups`` (agent -> group id), cached.
+
+    A CT node stores its grouping as a tuple; many nodes share one, so the member lists
+    are built once per distinct grouping.
+    """
+
+    __slots__ = ("_tables",)
+
+    def __init__(self) -> None:
+        self._tables: dict[tuple[int, ...], dict[int, tuple[int, ...]]] = {}
+
+    def members(self, groups: tuple[int, ...], gid: int) -> tuple[int, ...]:
+        """The agents (ascending) whose group in ``groups`` is ``gid``."""
+        table = self._tables.get(groups)
+        if table is None:
+            acc: dict[int, list[int]] = {}
+            for i, g in enumerate(groups):
+                acc.setdefault(g, []).append(i)
+            table = {g: tuple(m) for g, m in acc.items()}
+            self._tables[groups] = table
+        return table[gid]
 
 
 class SplitCount:
