@@ -87,17 +87,15 @@ Example
 from __future__ import annotations
 
 import itertools
-import time
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
-from planner.budget import Budget
 from planner.cbs.conflicts import earliest, find_conflicts, split_conflict
 from planner.cbs.merge import GroupIndex, SplitCount, drop_internal, merged_groups
 from planner.cbs.node import ConsList, CTNode, items, push
 from planner.cbs.pareto import JointPlan, MoEnv, Vec, pareto_joint, pareto_paths
-from planner.cbs.result import counters, plan_result
-from planner.cbs.tree import Verdict, best_first
+from planner.cbs.result import plan_result
+from planner.cbs.tree import Solve, Verdict, best_first
 from planner.constraints import AgentConstraints, Constraint
 from planner.costs import Number
 from planner.errors import InvalidProblem
@@ -163,7 +161,7 @@ GroupPlans = list[JointPlan]
 Cons = tuple[tuple[Constraint, ...], ...]  #: per member its constraints, oldest first
 
 
-class ParetoSearch:
+class ParetoSearch(Solve):
     """MO-CBS as a strategy of the one constraint-tree loop (:mod:`planner.cbs.tree`).
 
     Its nodes are :class:`planner.cbs.node.CTNode` with costs packed by :class:`MoEnv`
@@ -189,11 +187,9 @@ class ParetoSearch:
             raise InvalidProblem(f"merge_threshold must be at least 1, got {merge_threshold!r}")
         if horizon is not None and (not isinstance(horizon, int) or horizon < 0):
             raise InvalidProblem(f"horizon must be a non-negative integer, got {horizon!r}")
-        self.problem = problem
+        super().__init__(problem, order, time_limit, max_expansions)
         self.cm = problem.costs
-        self.order = self.cm.order(order)
         self.env = MoEnv(self.cm, self.order, horizon)
-        self.budget = Budget(time_limit, max_expansions)
         self.merge_threshold = merge_threshold
         self.size = problem.grid.size
         self.starts = problem.start_cells
@@ -204,8 +200,6 @@ class ParetoSearch:
         self.group_index = GroupIndex()
         self.splits = SplitCount()  #: splits so far in the whole tree between two groups
         self.sols: list[CTNode] = []
-        self.stats = counters()
-        self.t0 = time.perf_counter()
 
     # -- low level ------------------------------------------------------------------------
     def pareto(self, agent: int, cons: tuple[Constraint, ...]) -> list[tuple[Vec, tuple[int, ...]]]:
@@ -367,14 +361,13 @@ class ParetoSearch:
     def result(self, complete: bool, reason: StopReason) -> MoPlanResult:
         entries = tuple(self.entry(s) for s in self.sols)
         best = min(self.sols, key=lambda s: s.total, default=None)
-        unpack = self.env.unpack
         if best is not None and self.solved(complete):
             res = plan_result(
-                self, Status.OPTIMAL, reason, self.algorithm, unpack, best, best.total
+                self, self.env, Status.OPTIMAL, reason, self.algorithm, best, best.total
             )
         else:
             status = Status.INFEASIBLE if complete else Status.TIMEOUT
-            res = plan_result(self, status, reason, self.algorithm, unpack)
+            res = plan_result(self, self.env, status, reason, self.algorithm)
         return MoPlanResult(res, entries, complete)
 
     def solved(self, complete: bool) -> bool:

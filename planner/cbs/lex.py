@@ -12,7 +12,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 
-from planner.budget import Budget
 from planner.cbs.conflicts import Conflict, Side, split_conflict
 from planner.cbs.corridor import CorridorIndex
 from planner.cbs.lex_eval import evaluate, priority
@@ -20,8 +19,8 @@ from planner.cbs.lex_low import LexLowLevel, Replan
 from planner.cbs.lexconfig import ConflictRank, LcbsConfig, positive_lead, relaxes
 from planner.cbs.merge import SplitCount, drop_internal, merged_groups, merged_pairs
 from planner.cbs.node import ConsList, CTNode, push, relabel
-from planner.cbs.result import counters, plan_result
-from planner.cbs.tree import Stop, Unsolvable, Verdict, best_first
+from planner.cbs.result import plan_result
+from planner.cbs.tree import Solve, Stop, Unsolvable, Verdict, best_first
 from planner.constraints import EMPTY_TABLE, AgentConstraints, ConflictTable, Kind, Occupancy
 from planner.errors import InvalidProblem
 from planner.lastar import LowLevelEnv
@@ -33,7 +32,7 @@ from planner.result import PlanResult, Status, StopReason
 NEVER = 1 << 62
 
 
-class LexSearch:
+class LexSearch(Solve):
     """One LCBS solve: the strategy, its low level (``low``) and its counters."""
 
     node_charge = 0
@@ -48,10 +47,8 @@ class LexSearch:
         env: LowLevelEnv | None = None,
         init_cons: tuple[ConsList, ...] | None = None,
     ) -> None:
-        self.problem = problem
-        self.order = problem.costs.order(order)
+        super().__init__(problem, order, time_limit, max_expansions)
         self.config = config
-        self.budget = Budget(time_limit, max_expansions)
         if env is None:
             env = LowLevelEnv(problem.grid, self.order, problem.costs, config.horizon)
         self.env = env
@@ -76,10 +73,8 @@ class LexSearch:
         self.corridors = CorridorIndex(problem.grid)
         #: kept apart from ``stats``: SearchStats mirrors the response schema's fields
         self.corridor_splits = 0
-        self.stats = counters()
         self.low = LexLowLevel(problem, env, self.budget, self.relax, self.stats)
         self.solution: CTNode | None = None
-        self.t0 = time.perf_counter()
 
     # -- entry points ---------------------------------------------------------------------
     def run(self) -> PlanResult:
@@ -329,4 +324,4 @@ class LexSearch:
         node: CTNode | None = None,
         bound: int | None = None,
     ) -> PlanResult:
-        return plan_result(self, status, reason, "lcbs", self.env.packing.unpack, node, bound)
+        return plan_result(self, self.env, status, reason, "lcbs", node, bound)

@@ -28,14 +28,16 @@ from __future__ import annotations
 
 import heapq
 import itertools
-from collections.abc import Iterable
-from dataclasses import dataclass
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, fields
 from enum import Enum
 from typing import Any, Generic, Protocol, TypeVar
 
 from planner.budget import Budget, BudgetExceeded
 from planner.cbs.node import CTNode
-from planner.result import StopReason
+from planner.problem import MapfProblem
+from planner.result import SearchStats, StopReason
 
 K = TypeVar("K")
 
@@ -50,6 +52,31 @@ class Verdict(Enum):
 
 class Unsolvable(Exception):
     """Raised by a strategy that proved that no solution exists."""
+
+
+#: the fields of SearchStats a solve does not count itself (the result measures them)
+_MEASURED = ("seconds", "low_level_expansions")
+
+
+class Solve:
+    """What every strategy holds about its solve: the problem, order, budget, counters.
+
+    ``stats`` has every counter of :class:`planner.result.SearchStats` a search counts,
+    all zero at the start; ``t0`` is ``time.perf_counter()`` at the start.
+    """
+
+    def __init__(
+        self,
+        problem: MapfProblem,
+        order: Sequence[int] | None,
+        time_limit: float | None,
+        max_expansions: int | None,
+    ) -> None:
+        self.problem = problem
+        self.order = problem.costs.order(order)
+        self.budget = Budget(time_limit, max_expansions)
+        self.stats = {f.name: 0 for f in fields(SearchStats) if f.name not in _MEASURED}
+        self.t0 = time.perf_counter()
 
 
 class Strategy(Protocol[K]):
