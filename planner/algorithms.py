@@ -48,7 +48,7 @@ from planner.validate import Violation, validate_plan
 if TYPE_CHECKING:
     from planner.anytime import Progress
     from planner.domain import Domain
-    from planner.executor import Stage1Policy
+    from planner.inference import Stage1Policy
     from planner.lcbs import LcbsConfig
 
 
@@ -140,7 +140,8 @@ STAGE2_INFO: dict[Stage2, Stage2Info] = {
         ),
         Stage2Info(
             Stage2.ANYTIME,
-            "anytime: prioritised LA* + large-neighbourhood search, certified lower bound",
+            "anytime: LaCAM/PIBT first plan (prioritised LA* fallback) + large-neighbourhood"
+            " search, certified lower bound",
         ),
     )
 }

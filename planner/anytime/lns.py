@@ -10,14 +10,26 @@ sum-of-costs):
 
 1. ``LB = sum_i c_i*``: a certified lower bound. Each ``c_i >=_theta c_i*`` and lexicographic
    order is compatible with addition, so every conflict-free plan has
-   ``sum_i c_i >=_theta LB``. Its leading component bounds the leading objective's total
-   outright; a lower component bounds that objective only among plans tied above it.
-2. A first plan by prioritised planning with LA* (:mod:`.prioritized`).
+   ``sum_i c_i >=_theta LB``. ``c_i* = h_{g_i}(s_i)`` is read off the per-goal
+   cost-to-go tables (:mod:`.distance`), with no search. Its leading component bounds
+   the leading objective's total outright; a lower component bounds that objective only
+   among plans tied above it.
+2. A first plan by LaCAM with PIBT under the order (:mod:`.lacam`, Okumura 2022/2023):
+   fast on hundreds of robots but greedy; when it fails (a plan past the ``horizon``, or no
+   plan within its share of the budget, half of what is left) by prioritised planning
+   with LA* (:mod:`.prioritized`) instead (:attr:`AnytimeConfig.first`). After a LaCAM
+   plan, prioritised planning gets an eighth of what is left (``polish_share``): on moderately
+   dense teams it starts LNS from a far lower total (random-32-32-10, 200 robots: 6599 ->
+   4863 against a bound of 4379), on dense ones it fails and LaCAM's plan stays.
+2b. The bound is raised by pairwise LCBS optima over a matching (:mod:`.bound`) in a
+   ``pairwise_share`` of what is left; it stays certified.
 3. Repeat until the budget ends or the plan's total equals ``LB`` (then it is proved
    lexicographically optimal: status ``optimal``): destroy a neighbourhood
    (:mod:`.neighbourhood`, kind chosen by ALNS weights), replan its robots in a random order
    by *prioritised planning* with the others fixed as moving obstacles, and keep the new
-   paths only if the packed total strictly decreases (a lexicographic improvement).
+   paths only if the packed total strictly decreases (a lexicographic improvement). An
+   iteration that spends more than ``iteration_expansions`` LA* expansions per free cell
+   is given up.
 
 Replanner: prioritised planning with LA*, MAPF-LNS's own default replanner. It is NOT LCBS:
 the public LCBS API (:func:`planner.lcbs.lcbs`) takes no fixed external paths, so a
@@ -32,7 +44,11 @@ from __future__ import annotations
 import random
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from enum import Enum
 
+from planner.anytime.bound import pairwise_bound
+from planner.anytime.distance import DistanceTables
+from planner.anytime.lacam import Exhausted, lacam
 from planner.anytime.neighbourhood import (
     Adaptive,
     Kind,
@@ -42,6 +58,7 @@ from planner.anytime.neighbourhood import (
     by_random_walk,
 )
 from planner.anytime.prioritized import first_plan, optima, plan_in_order
+from planner.anytime.reservation import Reservation
 from planner.budget import Budget, BudgetExceeded
 from planner.costs import Number
 from planner.lastar import LowLevelEnv, SinglePath
@@ -52,9 +69,28 @@ from planner.result import PlanResult, SearchStats, Status, StopReason
 DEFAULT_SECONDS = 10.0
 
 
+class FirstPlan(str, Enum):
+    """How the first plan is found."""
+
+    LACAM = "lacam"  #: LaCAM + PIBT under the order, prioritised planning if it fails
+    PRIORITIZED = "prioritized"  #: prioritised planning with LA* only
+
+
 @dataclass(frozen=True)
 class AnytimeConfig:
     neighbourhood: int = 8  #: robots released per LNS iteration (MAPF-LNS's default)
+    first: FirstPlan = FirstPlan.LACAM
+    #: after a LaCAM plan, try prioritised planning in this share of the remaining budget
+    #: and start LNS from whichever total is lower (0: off). An eighth: at 200 robots on
+    #: random-32-32-10 it needed about 1.6 s of a 60 s budget; at 400 it fails in any share
+    polish_share: float = 1 / 8
+    #: share of the remaining budget spent raising the bound by pairwise LCBS (0: off)
+    pairwise_share: float = 0.1
+    max_pairs: int | None = 256  #: conflicting pairs solved at most for the bound
+    #: LA* expansions one LNS iteration may spend before it is given up, per free cell of
+    #: the map (at least 100 000; ``None``: any). A fixed 100 000 gave up every iteration on
+    #: warehouse-20-40-10-2-2 (38 756 free cells, 300 robots: no improvement in 60 s)
+    iteration_expansions: int | None = 100
     seed: int = 0  #: seeds priority restarts, neighbourhoods and replanning orders
     gamma: float = 0.1  #: ALNS reaction factor
     #: first-plan priorities: smallest packed optimum first (see :mod:`.prioritized`);
@@ -85,6 +121,7 @@ class AnytimeSolve:
     accepted: int = 0
     restarts: int = 0  #: repairs of the first plan (robots that found no path)
     weights: dict[str, float] = field(default_factory=dict)
+    first_plan: str = ""  #: which planner found the first plan (``lacam``, ``prioritized``)
 
 
 def anytime(
@@ -134,18 +171,28 @@ def anytime(
         )
 
     searches = 0
-    try:
-        opt = optima(env, starts, goals, budget)
-    except BudgetExceeded as stop:
-        return AnytimeSolve(result(Status.TIMEOUT, stop.reason))
-    searches = k
-    if any(p is None for p in opt):
+    tables = DistanceTables(env)
+    opt: list[SinglePath | None] = []
+    if horizon is None:  # c_i* = h_{g_i}(s_i): no search
+        tables.prefetch(goals)
+        budget.check()
+        h0 = [int(tables.row(g)[s]) for s, g in zip(starts, goals, strict=True)]
+        reachable = all(x != tables.unreachable for x in h0)
+        best_single = [tables.packed(x) for x in h0]
+    else:  # the horizon caps arrival times: the optimum within it is an LA* search
+        try:
+            opt = optima(env, starts, goals, budget)
+        except BudgetExceeded as stop:
+            return AnytimeSolve(result(Status.TIMEOUT, stop.reason))
+        searches = k
+        reachable = all(p is not None for p in opt)
+        best_single = [p.cost for p in opt if p is not None]
+    if not reachable:
         # a robot that cannot reach its goal alone (within the horizon) cannot in any plan
         limited = horizon is not None
         return AnytimeSolve(
             result(Status.INFEASIBLE, StopReason.EXHAUSTED, horizon_limited=limited)
         )
-    best_single = [p.cost for p in opt if p is not None]
     lb_q = pk.unpack(sum(best_single))
     lower = cm.to_units(lb_q)
 
@@ -162,18 +209,66 @@ def anytime(
         if on_progress is not None:
             on_progress(p)
 
-    sign = 1 if cfg.shortest_first else -1
-    priority = sorted(range(k), key=lambda a: sign * best_single[a])
-    try:
-        alone = [p for p in opt if p is not None]
-        paths, res, restarts = first_plan(env, starts, goals, priority, alone, rng, budget)
-    except BudgetExceeded as stop:
-        return AnytimeSolve(result(Status.TIMEOUT, stop.reason, lower_bound=lower))
-    searches += k
+    paths: dict[int, SinglePath] | None = None
+    restarts = 0
+    method = FirstPlan.LACAM
+    if cfg.first is FirstPlan.LACAM:
+        try:
+            paths = _first_by_lacam(env, tables, starts, goals, budget, horizon, cfg.seed)
+        except Exhausted:  # LaCAM is complete: no plan exists
+            return AnytimeSolve(result(Status.INFEASIBLE, StopReason.EXHAUSTED, lower_bound=lower))
+        except BudgetExceeded as stop:  # the whole budget went on LaCAM
+            return AnytimeSolve(result(Status.TIMEOUT, stop.reason, lower_bound=lower))
+    if paths is not None:
+        res = Reservation(env.grid.size)
+        for a, p in paths.items():
+            res.add(a, p.cells)
+    else:
+        method = FirstPlan.PRIORITIZED
+        sign = 1 if cfg.shortest_first else -1
+        priority = sorted(range(k), key=lambda a: sign * best_single[a])
+        try:
+            if not opt:
+                opt = optima(env, starts, goals, budget)
+                searches += k
+            alone = [p for p in opt if p is not None]
+            paths, res, restarts = first_plan(env, starts, goals, priority, alone, rng, budget)
+        except BudgetExceeded as stop:
+            return AnytimeSolve(result(Status.TIMEOUT, stop.reason, lower_bound=lower))
+        searches += k
     first_s = budget.elapsed()
     cur: dict[int, SinglePath] = dict(paths)
     total = sum(p.cost for p in cur.values())
     report(0, "first", total)
+    if method is FirstPlan.LACAM and cfg.polish_share > 0 and horizon is None and k > 1:
+        # PIBT is greedy: prioritised planning, when it succeeds in its share of the
+        # budget, usually starts LNS from a much lower total (kept only if lower)
+        sign = 1 if cfg.shortest_first else -1
+        priority = sorted(range(k), key=lambda a: sign * best_single[a])
+        alone = [
+            SinglePath(tables.descend(starts[a], goals[a]), best_single[a], 0) for a in range(k)
+        ]
+        share = _share(budget, cfg.polish_share)
+        try:
+            pp, pp_res, restarts = first_plan(env, starts, goals, priority, alone, rng, share)
+            searches += k
+            pp_total = sum(p.cost for p in pp.values())
+            if pp_total < total:
+                cur, res, total = dict(pp), pp_res, pp_total
+                report(0, FirstPlan.PRIORITIZED.value, total)
+        except BudgetExceeded:
+            pass
+        finally:
+            budget.expansions += share.expansions
+    if cfg.pairwise_share > 0 and k > 1 and pk.unpack(total) != lb_q:
+        # raise the bound: pairwise LCBS optima over a matching (:mod:`.bound`)
+        share = _share(budget, cfg.pairwise_share)
+        pb = pairwise_bound(problem, env, tables, share, max_pairs=cfg.max_pairs)
+        budget.expansions += share.expansions
+        if pb.bound != lb_q and not pb.infeasible:  # (infeasible cannot be: a plan exists)
+            lb_q = pb.bound
+            lower = cm.to_units(lb_q)
+            report(0, "bound", total)
     adaptive = Adaptive(rng, cfg.gamma)
     tabu: set[int] = set()
     lead_unit = 1 << (pk.bits * (pk.width - 1))  # one unit of the leading tier, packed
@@ -200,7 +295,19 @@ def anytime(
                 res.remove(a)
             replan = sorted(hood)
             rng.shuffle(replan)
-            new, failed = plan_in_order(env, starts, goals, replan, res, budget)
+            step = _share(budget, 1.0)  # this iteration's budget, capped below
+            if cfg.iteration_expansions is not None:
+                cap = max(100_000, cfg.iteration_expansions * problem.grid.free_cells)
+                step.max_expansions = min(step.max_expansions or cap, cap)
+            try:
+                new, failed = plan_in_order(
+                    env, starts, goals, replan, res, step, cap=old, lower=best_single
+                )
+            except BudgetExceeded:  # too costly a neighbourhood: give it up
+                new, failed = {}, -1
+            finally:
+                budget.expansions += step.expansions
+            budget.check()
             searches += len(new) + (failed is not None)
             gain = 0
             if failed is None and sum(p.cost for p in new.values()) < old:
@@ -240,4 +347,46 @@ def anytime(
         accepted,
         restarts,
         {kd.value: w for kd, w in adaptive.weights.items()},
+        method.value,
     )
+
+
+def _first_by_lacam(
+    env: LowLevelEnv,
+    tables: DistanceTables,
+    starts: Sequence[int],
+    goals: Sequence[int],
+    budget: Budget,
+    horizon: int | None,
+    seed: int,
+) -> dict[int, SinglePath] | None:
+    """LaCAM's plan under half of what is left of ``budget`` (``None``: it did not fit).
+
+    Raises :class:`.lacam.Exhausted` (no plan exists) only without a horizon, and
+    :class:`BudgetExceeded` when the whole budget is spent.
+    """
+    share = _share(budget, 1 / 2)
+    try:
+        plan = lacam(env, tables, starts, goals, budget=share, seed=seed)
+    except BudgetExceeded:
+        plan = None
+    except Exhausted:
+        if horizon is not None:  # the horizon may still leave PP nothing: let it say so
+            plan = None
+        else:
+            raise
+    finally:
+        budget.expansions += share.expansions
+    if plan is None or (horizon is not None and max(len(p.cells) for p in plan) - 1 > horizon):
+        budget.check()  # nothing left for prioritised planning: a timeout
+        return None
+    return dict(enumerate(plan))
+
+
+def _share(budget: Budget, fraction: float) -> Budget:
+    """A fresh budget of ``fraction`` of what is left of ``budget`` (time and expansions)."""
+    left_s = None if budget.seconds is None else (budget.seconds - budget.elapsed()) * fraction
+    left_x = None
+    if budget.max_expansions is not None:
+        left_x = int((budget.max_expansions - budget.expansions) * fraction)
+    return Budget(left_s, left_x)

@@ -22,6 +22,7 @@ from typing import Any, Protocol
 from pydantic import ValidationError
 
 from planner.domain import Domain, parse_domain
+from planner.errors import InvalidProblem
 from schemas.domain import DomainRef
 from schemas.mapping import Limits, inline_domain
 from schemas.missions import (
@@ -299,11 +300,21 @@ class MissionManager:
             raise MissionError(
                 f"{len(ids)} robots; {label} defines {dom.max_robots}", "body.robots"
             )
+        if self.keyring is not None and self.keyring.room() < len(ids):
+            raise TooManyMissions(  # each robot takes a hub login slot never issued before
+                f"the hub has {self.keyring.room()} zenoh login slots left for"
+                f" {len(ids)} robots; a new set starts when no mission is unfinished"
+            )
         if req.true_context is not None and req.true_context not in dom.context_names:
             raise MissionError(
                 f"unknown context {req.true_context!r}; have {list(dom.context_names)}",
                 "body.true_context",
             )
+        if req.accuracy is not None:
+            try:
+                dom.with_accuracy(req.accuracy)
+            except InvalidProblem as exc:
+                raise MissionError(str(exc), "body.accuracy") from None
         mid = req.id or uuid.uuid4().hex[:12]
         if mid in self.missions or await self.store.row(mid) is not None:
             raise MissionError(f"mission {mid!r} exists", "body.id")
@@ -316,6 +327,8 @@ class MissionManager:
             owner=owner,
             robots=ids,
             belief=list(dom.prior.probs),
+            accuracy=req.accuracy,
+            delta=req.delta,
             trajectories={r: [dom.starts[i]] for i, r in enumerate(ids)},
         )
         if inline is not None:
