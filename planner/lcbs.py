@@ -8,7 +8,7 @@ Paper notation -> code
 * ``N.cost = sum_i c(pi_i)``: ``CTNode.total``, the packed sum of the agents' vectors; the
   OPEN list pops the lexicographically smallest (ties: fewest conflicts, then FIFO).
 * ``LowLevel(a_i, C_i)``: :func:`planner.lastar.plan_single` (LA*) or, for a merged
-  meta-agent, :func:`planner.meta_agent.plan_joint`.
+  meta-agent, :func:`planner.cbs.lex_joint.plan_joint`.
 * Conflicts: vertex ``(a_i, a_j, v, t)``, swap-edge ``(a_i, a_j, u, v, t)``, and target (a
   robot parked at its goal is hit by another, Li et al. AAAI 2020).
 
@@ -26,7 +26,7 @@ No horizon is needed; a user-set ``horizon`` is honoured and reported (``horizon
 * *Zero-cost plateaus* (some move or wait costs nothing in the leading objective): a
   conflict can be dodged by waiting for free, and the tree below a node can be infinite
   with its cost unchanged. Meta-agent merging makes it finite (see
-  :mod:`planner.meta_agent`): a pair of (meta-)agents split ``merge_threshold`` times on
+  :mod:`planner.cbs.lex_joint`): a pair of (meta-)agents split ``merge_threshold`` times on
   one branch is merged and planned jointly, so every branch is finite.
 * *Strictly positive leading costs* (every move and wait costs at least ``e > 0`` in the
   leading objective ``o``): merging is not needed to find a solution. Let ``C*`` be the

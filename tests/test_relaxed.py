@@ -9,10 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner import CostModel, Grid, MapfProblem, Objective, Status, lcbs
+from planner.cbs.lex_joint import path_cost
 from planner.constraints import AgentConstraints, ConflictTable, Constraint, Kind
 from planner.lastar import EXACT, LowLevelEnv, Ranking, plan_single
 from planner.lcbs import ConflictRank, LcbsConfig
-from planner.meta_agent import path_cost
 from tests.instances import conflict_instances, small_instances
 from tests.oracle import assert_oracle_optimum
 

@@ -1,7 +1,7 @@
 """Joint moves of a group of robots searched as one state (a meta-agent).
 
 Shared by the two joint searches of the CBS family: LCBS's joint lexicographic A*
-(:func:`planner.meta_agent.plan_joint`) and MO-CBS's joint Pareto search
+(:func:`planner.cbs.lex_joint.plan_joint`) and MO-CBS's joint Pareto search
 (:func:`planner.mocbs.pareto_joint`). A joint state is ``(positions, parked mask, time)``;
 a member at its goal may *park* (final arrival) when its constraints allow it, and a parked
 member stays and costs nothing.

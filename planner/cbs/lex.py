@@ -15,6 +15,7 @@ from dataclasses import replace
 from planner.cbs.conflicts import Conflict, Side, split_conflict
 from planner.cbs.corridor import CorridorIndex
 from planner.cbs.lex_eval import evaluate, priority
+from planner.cbs.lex_joint import path_cost
 from planner.cbs.lex_low import LexLowLevel, Replan
 from planner.cbs.lexconfig import ConflictRank, LcbsConfig, positive_lead, relaxes
 from planner.cbs.merge import SplitCount, drop_internal, merged_groups, merged_pairs
@@ -24,7 +25,6 @@ from planner.cbs.tree import Solve, Stop, Unsolvable, Verdict, best_first
 from planner.constraints import EMPTY_TABLE, AgentConstraints, ConflictTable, Kind, Occupancy
 from planner.errors import InvalidProblem
 from planner.lastar import LowLevelEnv
-from planner.meta_agent import path_cost
 from planner.problem import MapfProblem
 from planner.result import PlanResult, Status, StopReason
 

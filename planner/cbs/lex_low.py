@@ -1,7 +1,7 @@
 """LCBS's low-level side of the tree: replanning one group, its caches and the counts.
 
 ``LowLevel(a_i, C_i)`` of paper Alg. 4 is :func:`planner.lastar.plan_single` (LA*) for a
-single agent, or :func:`planner.meta_agent.plan_joint` for a merged meta-agent. Around it:
+single agent, or :func:`planner.cbs.lex_joint.plan_joint` for a merged meta-agent. Around it:
 
 * a replan cache keyed by the group's constraint-list identities (``cids``) and the side
   added, so the children of one split evaluated twice (cardinality, then expansion) and
@@ -20,11 +20,11 @@ from dataclasses import dataclass
 
 from planner.budget import Budget
 from planner.cbs.conflicts import Conflict, Side, child_conflicts, find_conflicts
+from planner.cbs.lex_joint import path_cost, plan_joint
 from planner.cbs.merge import GroupIndex
 from planner.cbs.node import ConsList, CTNode, items, push
 from planner.constraints import EMPTY_TABLE, AgentConstraints, ConflictTable, Occupancy
 from planner.lastar import LowLevelEnv, SinglePath, plan_single
-from planner.meta_agent import path_cost, plan_joint
 from planner.problem import MapfProblem
 
 #: how many recently expanded CT nodes keep their vertex/edge counts for their children
