@@ -30,6 +30,9 @@ from planner.result import PlanResult, Status, StopReason
 
 #: a threshold that is never reached
 NEVER = 1 << 62
+#: the team check plans everyone jointly only where ``(5 * free cells) ** robots`` (joint
+#: placements times joint moves, a bound on the joint A*'s work) is at most this
+TEAM_WORK = 1 << 18
 
 
 class LexSearch(Solve):
@@ -53,7 +56,12 @@ class LexSearch(Solve):
             env = LowLevelEnv(problem.grid, self.order, problem.costs, config.horizon)
         self.env = env
         self.init_cons = init_cons
-        for name in ("merge_threshold", "tree_merge_threshold", "pair_check_threshold"):
+        for name in (
+            "merge_threshold",
+            "tree_merge_threshold",
+            "pair_check_threshold",
+            "team_check_threshold",
+        ):
             value = getattr(config, name)
             if value is not None and value < 1:
                 raise InvalidProblem(f"{name} must be at least 1, got {value}")
@@ -64,6 +72,12 @@ class LexSearch(Solve):
         self.tree_merge_threshold = NEVER if tree is None or not positive else tree
         check = config.pair_check_threshold
         self.pair_check_threshold = NEVER if check is None or not positive else check
+        team = config.team_check_threshold
+        self.team_check_threshold = NEVER if team is None or init_cons is not None else team
+        free = int(problem.grid.passable.sum())
+        #: the whole team's joint A* is small (three robots on at most 12 free cells)
+        self.team_small = (5 * free) ** problem.num_agents <= TEAM_WORK
+        self.team_checked = False
         self.tree_pairs = SplitCount()  #: splits per pair of member sets over the whole tree
         self.pair_cache: dict[tuple[int, int], int | None] = {}
         self.pair_spent = 0  #: low-level expansions used by pairwise sub-searches
@@ -156,6 +170,13 @@ class LexSearch(Solve):
         ma = low.group_index.members(node.groups, ga)
         mb = low.group_index.members(node.groups, gb)
         seen = self.tree_pairs.bump(ma, mb)
+        if seen == self.team_check_threshold and self.team_small and not self.team_checked:
+            # a pair keeps conflicting on a problem small enough to plan as one: the joint
+            # A* of everyone settles it (optimum or proof of none) where CBS would not
+            team = self.merge_team(node)
+            if team is None:
+                raise Unsolvable
+            return [team]
         if seen == self.pair_check_threshold and not self.jointly_solvable(ma + mb):
             raise Unsolvable
         if seen >= self.tree_merge_threshold or node.pairs.get(pk, 0) + 1 >= self.merge_threshold:
@@ -250,10 +271,26 @@ class LexSearch(Solve):
 
     def merge(self, node: CTNode, ga: int, gb: int) -> CTNode | None:
         """Merge groups ``ga`` and ``gb`` into one meta-agent and replan it jointly."""
-        low = self.low
         self.stats["merges"] += 1
         new, groups = merged_groups(node.groups, ga, gb)
-        pairs = merged_pairs(node.pairs, ga, gb, new)
+        return self.replan_merged(node, groups, new, merged_pairs(node.pairs, ga, gb, new))
+
+    def merge_team(self, node: CTNode) -> CTNode | None:
+        """Every robot in one meta-agent: the joint optimum of the whole problem, or ``None``.
+
+        All constraints are between members, so all are dropped: the node's space is the
+        root's, every solution, and the exact joint A* below returns the lexicographic
+        optimum (a conflict-free node whose key is its exact cost) or proves there is none.
+        """
+        self.team_checked = True
+        self.stats["merges"] += 1
+        return self.replan_merged(node, (0,) * self.k, 0, {})
+
+    def replan_merged(
+        self, node: CTNode, groups: tuple[int, ...], new: int, pairs: dict[tuple[int, int], int]
+    ) -> CTNode | None:
+        """``node`` regrouped as ``groups`` with the group ``new`` replanned jointly."""
+        low = self.low
         members = low.group_index.members(groups, new)
         cons, cids = list(node.cons), list(node.cids)
         drop_internal(cons, cids, members, low.cid)
