@@ -48,12 +48,12 @@ No horizon is needed; a user-set ``horizon`` is honoured and reported (``horizon
   ``pair_check_threshold`` splits, the pair's robots are searched jointly *alone* (no
   constraints, no other robot): if they have no joint plan, no plan exists for all (the
   common proof: a swap in a dead-end corridor), and the search ends ``infeasible``.
-  On a problem small enough to plan as one (``team_check_threshold``, any leading
-  costs), the same whole-tree count instead merges *every* robot into one meta-agent:
-  all constraints become internal and are dropped, so that node's space is the root's,
-  and the exact joint A* gives the optimum (a conflict-free node whose key is its exact
-  cost, so no costlier solution is popped before it) or proves there is none. It catches
-  what the pair check cannot: three robots without a joint plan though each pair has one.
+  On a problem small enough to plan as one (any leading costs), once the tree has
+  expanded ``team_check_threshold`` nodes, LCBS merges *every* robot into one
+  meta-agent: all constraints become internal and are dropped, so that node's space is
+  the root's, and the exact joint A* gives the optimum (conflict-free, exact: the search
+  stops with it) or proves there is none. It catches what the pair check cannot: three
+  robots without a joint plan though each pair has one.
 
 Relaxed low level (:class:`ConflictRank`): LA* may rank conflicts with the other agents
 above the last tier of the order, so among paths optimal in every other tier it returns one

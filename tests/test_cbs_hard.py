@@ -1,4 +1,4 @@
-"""A small instance LCBS could not finish: three robots that must pass on a star of 4 cells.
+"""Small instances LCBS could not finish: three robots that must get past each other.
 
 Drawn by ``conflict_instances`` in ``tests/test_relaxed.py`` (a corridor with one bay and a
 third robot parked in the middle; shrunk by hypothesis). Robots 0 and 1 swap the ends of
@@ -8,7 +8,7 @@ alone has one, so the pairwise check cannot prove it, and the leading objective 
 positive, so only the whole-tree merges (1024 splits per pair) could. With the default
 configuration's lazy evaluation and pairwise bounds, 100,000 low-level expansions ran
 out first (2597 CT nodes, no merge). The team check (``LcbsConfig.team_check_threshold``)
-plans all robots jointly once a pair keeps conflicting on a problem this small.
+plans all robots jointly once the tree has grown on a problem this small.
 """
 
 from __future__ import annotations
@@ -91,3 +91,32 @@ def test_the_team_check_on_conflict_forcing_draws_equals_the_oracle(inst):
     cfg = LcbsConfig(conflict_rank=ConflictRank.RELAXED, team_check_threshold=1)
     res = lcbs(problem, order, max_expansions=BUDGET, config=cfg)
     assert_oracle_optimum(problem, order, res)
+
+
+def corridor() -> MapfProblem:
+    """The draw of issue #14: robots 0 and 1 swap a 6-cell corridor's ends past robot 2.
+
+    Two bays, above cells 0 and 3; the leading objective (o1) costs 1 everywhere. Before
+    the team check LCBS (RELAXED) ran out of 400,000 expansions here (5387 CT nodes, 80
+    merges; the default config 8094 and 349): the tree below the optimum is finite but
+    large, and the whole-tree merges at 1024 splits per pair came late, then re-merged on
+    every branch.
+    """
+    grid = Grid.from_strings([".@@.@@", "......", "@@@@@@"])
+    layers = (
+        [[0, 0, 1, 2, 0, 0], [1, 1, 1, 0, 1, 3], [2, 2, 0, 0, 1, 2]],
+        [[1] * 6] * 3,
+        [[3, 1, 3, 0, 1, 3], [3, 0, 1, 2, 1, 0], [3, 1, 2, 2, 1, 0]],
+    )
+    objs = tuple(Objective(f"o{i}", np.array(v, dtype=float)) for i, v in enumerate(layers))
+    cm = CostModel(grid, objs)
+    return MapfProblem(grid, cm, ((0, 1), (5, 1), (1, 1)), ((5, 1), (0, 1), (1, 1)))
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_the_issue_14_corridor_solves_at_the_oracle_optimum_within_a_small_budget(name):
+    p, order = corridor(), (1, 0, 2)
+    res = lcbs(p, order, max_expansions=2 * BUDGET, config=CONFIGS[name])
+    assert res.status is Status.OPTIMAL, res.stats
+    assert res.total == (27, 27, 27)
+    assert_oracle_optimum(p, order, res)

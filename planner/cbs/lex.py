@@ -170,13 +170,18 @@ class LexSearch(Solve):
         ma = low.group_index.members(node.groups, ga)
         mb = low.group_index.members(node.groups, gb)
         seen = self.tree_pairs.bump(ma, mb)
-        if seen == self.team_check_threshold and self.team_small and not self.team_checked:
-            # a pair keeps conflicting on a problem small enough to plan as one: the joint
+        if (
+            self.team_small
+            and not self.team_checked
+            and self.stats["ct_expanded"] >= self.team_check_threshold
+        ):
+            # the tree keeps growing on a problem small enough to plan as one: the joint
             # A* of everyone settles it (optimum or proof of none) where CBS would not
             team = self.merge_team(node)
             if team is None:
                 raise Unsolvable
-            return [team]
+            self.solution = team  # the optimum of the whole problem: the loop stops
+            return []
         if seen == self.pair_check_threshold and not self.jointly_solvable(ma + mb):
             raise Unsolvable
         if seen >= self.tree_merge_threshold or node.pairs.get(pk, 0) + 1 >= self.merge_threshold:
@@ -280,7 +285,8 @@ class LexSearch(Solve):
 
         All constraints are between members, so all are dropped: the node's space is the
         root's, every solution, and the exact joint A* below returns the lexicographic
-        optimum (a conflict-free node whose key is its exact cost) or proves there is none.
+        optimum (a conflict-free node whose cost is exact, so the search may stop at once:
+        no other solution is cheaper) or proves there is none.
         """
         self.team_checked = True
         self.stats["merges"] += 1

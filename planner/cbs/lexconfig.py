@@ -53,8 +53,8 @@ class LcbsConfig:
     #: whole tree, check once whether the pair alone has a joint plan (module docstring)
     pair_check_threshold: int | None = 64
     #: on a problem whose whole joint search is small (``(5 * free cells) ** robots`` at most
-    #: :data:`planner.cbs.lex.TEAM_WORK`), once a pair has been split this many times over
-    #: the whole tree, plan every robot as one meta-agent (exact joint A*): it returns the
+    #: :data:`planner.cbs.lex.TEAM_WORK`), once the tree has expanded this many nodes,
+    #: plan every robot as one meta-agent (exact joint A*): it returns the
     #: optimum or proves that none exists, where a small unsolvable instance (say three
     #: robots that must pass in a star of four cells) would otherwise need the whole-tree
     #: merges of every pair, one after another, to be proved (``None``: never)

@@ -11,7 +11,9 @@ BB-MO-CBS-k. What differs is the :class:`Strategy`:
 * ``pruned(node)``: drop a popped node (MO-CBS: dominated by a found solution);
 * ``conflict_free(node)``: record a solution (``None``), or return a node to split
   instead (LCBS settles a relaxed node into exact paths that may conflict again);
-* ``finished()``: stop after a solution (LCBS: the first; BB-MO-CBS-k: ``k``);
+* ``finished()``: stop after a solution (LCBS: the first; BB-MO-CBS-k: ``k``), asked
+  after each recorded solution and after each expansion (LCBS's team check records the
+  proven optimum while expanding);
 * ``evaluate(node, f)``: :class:`Verdict` before splitting (LCBS classifies conflicts
   lazily and may raise the node's bound: it is then pushed back);
 * ``expand(node)``: the children (splits, bypass or merge: :mod:`planner.cbs.lex`,
@@ -145,6 +147,8 @@ def best_first(s: Strategy[Any]) -> Stop[Any]:
             if verdict is Verdict.SPLIT:
                 for child in s.expand(node):
                     push(child)
+                if s.finished():  # the expansion itself proved a solution optimal
+                    return Stop(StopReason.SOLVED, f)
             elif verdict is Verdict.REPUSH:
                 s.release(node)  # a node holds no counts while on OPEN
                 push(node)
