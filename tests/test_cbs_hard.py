@@ -29,7 +29,8 @@ CONFIGS = {
     "relaxed": LcbsConfig(conflict_rank=ConflictRank.RELAXED),
     "default": LcbsConfig(),
     "exact": LcbsConfig(conflict_rank=ConflictRank.EXACT),
-    "plain": LcbsConfig.plain(),
+    # the paper's plain LCBS has no team check; with it (see the corridor's numbers)
+    "plain+team": replace(LcbsConfig.plain(), team_check_threshold=64),
 }
 
 

@@ -88,7 +88,8 @@ class LcbsConfig:
         """Plain LCBS (paper Alg. 4): LA* low level, split the first conflict.
 
         No cardinal prioritisation (one conflict evaluated: the earliest), no lower bound,
-        no bypass, no target or rectangle reasoning, conflicts only as exact ties in LA*.
+        no bypass, no target or rectangle reasoning, no team check, conflicts only as
+        exact ties in LA*.
         Merging stays only where termination needs it: on zero-cost plateaus of the
         leading objective (``merge_threshold``), and with strictly positive leading costs
         only as the proof of an unsolvable instance (``tree_merge_threshold``, high).
@@ -98,6 +99,7 @@ class LcbsConfig:
         """
         return cls(
             tree_merge_threshold=PLAIN_TREE_MERGE,
+            team_check_threshold=None,
             heuristic=False,
             bypass=False,
             target_reasoning=False,
