@@ -7,15 +7,23 @@ project's own install (``pip install -e .``, ``make venv``; ``setup.py``):
   :func:`planner.lastar.plan_single_python`). Both pop the same states in the same order,
   so paths, costs, conflict counts, expansion counts and budget stops are equal;
 * ``_counts.c``: :meth:`planner.constraints.Occupancy.add`, the vertex and edge counts of a
-  path (the reference is ``Occupancy.add_python``); both leave equal dicts.
+  path (the reference is ``Occupancy.add_python``); both leave equal dicts;
+* ``_conflicts.c``: the scan of :func:`planner.cbs.conflicts.child_conflicts`, the
+  conflicts of one group's new paths found from the others' counts (the reference is
+  ``child_conflicts_python``); both return the same list in the same order.
 
-``tests/test_kernel.py`` checks both equalities on random grids, costs and constraints.
+``tests/test_kernel.py`` checks the first two equalities on random grids, costs and
+constraints, ``tests/test_kernel_conflicts.py`` the third on random paths.
 
 Which one runs is chosen once, at import, by the environment variable ``MRCUSSP_KERNEL``:
 
 * unset or ``auto``: the C kernel when it was built, Python otherwise;
 * ``python``: always the Python reference;
 * ``c``: the C kernel, and an :class:`ImportError` saying so when it is not built.
+
+``MRCUSSP_KERNEL_CONFLICTS`` (same values, default: ``MRCUSSP_KERNEL``'s) overrides the
+choice for the conflict scan alone, so that its gain can be measured with the other
+kernels on (``MRCUSSP_KERNEL_CONFLICTS=python``).
 
 The C kernel represents a packed key as a vector of 64-bit words, one per packed field. A
 problem whose step costs do not fit that (more than ``MAX_TIERS`` packed tiers, or a cell
@@ -53,21 +61,38 @@ def _load(name: str) -> ModuleType | None:
 
 _ext = _load("_lastar")
 _counts = _load("_counts")
+_conflicts = _load("_conflicts")
+
+
+def _mode(var: str, default: str) -> str:
+    mode = os.environ.get(var, default).strip().lower() or default
+    if mode not in ("auto", "python", "c"):
+        raise ValueError(f"{var} must be auto, python or c, got {mode!r}")
+    return mode
+
 
 #: the compiled modules were built and import
-AVAILABLE = _ext is not None and _counts is not None
-MODE = os.environ.get("MRCUSSP_KERNEL", "auto").strip().lower() or "auto"
-if MODE not in ("auto", "python", "c"):
-    raise ValueError(f"MRCUSSP_KERNEL must be auto, python or c, got {MODE!r}")
+AVAILABLE = _ext is not None and _counts is not None and _conflicts is not None
+MODE = _mode("MRCUSSP_KERNEL", "auto")
 if MODE == "c" and not AVAILABLE:
     raise ImportError(
-        "MRCUSSP_KERNEL=c but the compiled kernels (planner._kernel._lastar, _counts) are"
-        " not built: reinstall with a C compiler (pip install -e .) or unset MRCUSSP_KERNEL"
+        "MRCUSSP_KERNEL=c but the compiled kernels (planner._kernel._lastar, _counts,"
+        " _conflicts) are not built: reinstall with a C compiler (pip install -e .) or"
+        " unset MRCUSSP_KERNEL"
     )
 #: the C kernels are used (by :func:`planner.lastar.plan_single` and ``Occupancy.add``)
 ENABLED = AVAILABLE and MODE != "python"
 #: the compiled ``Occupancy.add`` when enabled, else ``None``
 COUNTS: ModuleType | None = _counts if ENABLED else None
+#: the choice for the conflict scan (``MRCUSSP_KERNEL_CONFLICTS``, default ``MODE``)
+CONFLICTS_MODE = _mode("MRCUSSP_KERNEL_CONFLICTS", MODE)
+if CONFLICTS_MODE == "c" and _conflicts is None:
+    raise ImportError(
+        "the compiled conflict scan (planner._kernel._conflicts) is not built: reinstall"
+        " with a C compiler (pip install -e .) or unset MRCUSSP_KERNEL(_CONFLICTS)"
+    )
+#: the compiled child-conflict scan when chosen, else ``None``
+CONFLICTS: ModuleType | None = _conflicts if CONFLICTS_MODE != "python" else None
 
 
 def extension() -> Any:
@@ -82,6 +107,13 @@ def counts() -> Any:
     if _counts is None:
         raise ImportError("the compiled counts kernel (planner._kernel._counts) is not built")
     return _counts
+
+
+def conflicts() -> Any:
+    """The compiled conflict-scan module (raises :class:`ImportError` when not built)."""
+    if _conflicts is None:
+        raise ImportError("the compiled conflict scan (planner._kernel._conflicts) is not built")
+    return _conflicts
 
 
 def tiers(packing: Packing) -> tuple[np.ndarray, np.ndarray]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from planner import _kernel
 from planner.constraints import Constraint, Kind, Occupancy
 
 Side = tuple[Constraint, ...]  #: the constraints one child adds, all on one agent
@@ -120,6 +121,37 @@ def child_conflicts(
     goal_owner: dict[int, int],
     size: int,
 ) -> list[Conflict]:
+    """:func:`child_conflicts_python`, its scan in C when :mod:`planner._kernel` has it
+    (``_conflicts.c``: the same list in the same order)."""
+    if _SCAN is None:
+        return child_conflicts_python(parent, paths, groups, members, others, goal_owner, size)
+    out = _carried(parent, groups, members)
+    raw = _SCAN.scan(paths, groups, members, others.vertex, others.edge, goal_owner, size)
+    out.extend(Conflict(_KINDS[k], a, b, t, v, u) for k, a, b, t, v, u in raw)
+    return out
+
+
+def _carried(
+    parent: list[Conflict], groups: Sequence[int], members: Sequence[int]
+) -> list[Conflict]:
+    """The conflicts of ``parent`` not touching ``members`` still between two groups."""
+    changed = set(members)
+    return [
+        c
+        for c in parent
+        if c.a not in changed and c.b not in changed and groups[c.a] != groups[c.b]
+    ]
+
+
+def child_conflicts_python(
+    parent: list[Conflict],
+    paths: Sequence[Sequence[int]],
+    groups: Sequence[int],
+    members: Sequence[int],
+    others: Occupancy,
+    goal_owner: dict[int, int],
+    size: int,
+) -> list[Conflict]:
     """:func:`find_conflicts` of ``paths``, where only the one group ``members`` changed.
 
     ``parent`` lists the conflicts before the change (under the old groups) and
@@ -130,12 +162,7 @@ def child_conflicts(
     step only. The same set as :func:`find_conflicts`, in another order.
     """
     gid = groups[members[0]]
-    changed = set(members)
-    out = [
-        c
-        for c in parent
-        if c.a not in changed and c.b not in changed and groups[c.a] != groups[c.b]
-    ]
+    out = _carried(parent, groups, members)
     vertex, edge = others.vertex, others.edge
     k = len(paths)
     rest = [j for j in range(k) if groups[j] != gid]
@@ -167,6 +194,11 @@ def child_conflicts(
                 if po[t] == goal:
                     out.append(Conflict(Kind.RANGE, b, o, t, goal))
     return out
+
+
+#: the compiled scan of :func:`child_conflicts_python` (``None``: the Python one runs)
+_SCAN = _kernel.CONFLICTS
+_KINDS = (Kind.VERTEX, Kind.EDGE, Kind.RANGE)  #: the scan's kind codes 0, 1, 2
 
 
 def earliest(conflicts: Sequence[Conflict]) -> Conflict:
