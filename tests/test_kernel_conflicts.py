@@ -1,4 +1,4 @@
-"""The compiled conflict scan (planner/_kernel/_conflicts.c) is the Python scan, entry for entry.
+"""The compiled conflict scans (planner/_kernel/_conflicts.c) are the Python ones, entry for entry.
 
 Every draw makes 2-7 robots with random paths over a few cells (so that they meet often):
 lengths 1-9, waits, robots passing others' goals before and after those are parked,
@@ -7,8 +7,9 @@ changed group. :func:`planner.cbs.conflicts.child_conflicts` with the C scan mus
 the same list, in the same order, as ``child_conflicts_python`` (vertex, swap and target
 conflicts), whether the counts are exactly the others' paths or the parent's superset;
 with exact counts both are, as a multiset and up to the orientation of a pair,
-:func:`find_conflicts` of the new paths. A whole LCBS solve must expand the same CT nodes
-and low-level states either way.
+:func:`find_conflicts` of the new paths. The compiled full scan must return the same list
+as ``find_conflicts_python`` on the old and the new paths. A whole LCBS or MO-CBS solve
+must expand the same CT nodes and low-level states either way.
 """
 
 from __future__ import annotations
@@ -24,8 +25,14 @@ from hypothesis import given, settings
 
 from planner import _kernel, lcbs
 from planner.cbs import conflicts as cf
-from planner.cbs.conflicts import child_conflicts, child_conflicts_python, find_conflicts
+from planner.cbs.conflicts import (
+    child_conflicts,
+    child_conflicts_python,
+    find_conflicts,
+    find_conflicts_python,
+)
 from planner.constraints import Kind, Occupancy
+from planner.mocbs import mocbs
 from tests.instances import conflict_instances, small_instances
 
 needs_kernel = pytest.mark.skipif(
@@ -57,17 +64,22 @@ def scenes(draw):
     return tuple(old), tuple(new), tuple(groups), members, owner, size
 
 
-def _both(old, new, groups, members, owner, size, superset):
-    parent = find_conflicts(old, groups, owner, size)
-    rest = [p for i, p in enumerate(new) if i not in members]
-    occ = Occupancy.build([*rest, *(old if superset else ())], size)
-    py = child_conflicts_python(parent, new, groups, members, occ, owner, size)
+def _compiled(fn, *args):
+    """``fn(*args)`` with the compiled scans on, whatever the environment chose."""
     saved = cf._SCAN
     cf._SCAN = _kernel.conflicts()
     try:
-        c = child_conflicts(parent, new, groups, members, occ, owner, size)
+        return fn(*args)
     finally:
         cf._SCAN = saved
+
+
+def _both(old, new, groups, members, owner, size, superset):
+    parent = find_conflicts_python(old, groups, owner, size)
+    rest = [p for i, p in enumerate(new) if i not in members]
+    occ = Occupancy.build([*rest, *(old if superset else ())], size)
+    py = child_conflicts_python(parent, new, groups, members, occ, owner, size)
+    c = _compiled(child_conflicts, parent, new, groups, members, occ, owner, size)
     return py, c
 
 
@@ -79,8 +91,23 @@ def test_compiled_scan_equals_the_python_scan(scene, superset):
     py, c = _both(old, new, groups, members, owner, size, superset)
     assert c == py  # the same Conflict entries in the same order
     if not superset:
-        want = find_conflicts(new, groups, owner, size)
+        want = find_conflicts_python(new, groups, owner, size)
         assert Counter(map(_unordered, c)) == Counter(map(_unordered, want))
+
+
+@needs_kernel
+@settings(max_examples=400, deadline=None)
+@given(scenes())
+def test_compiled_full_scan_equals_the_python_scan(scene):
+    old, new, groups, _, owner, size = scene
+    for paths in (old, new):
+        want = find_conflicts_python(paths, groups, owner, size)
+        assert _compiled(find_conflicts, paths, groups, owner, size) == want
+    # one group per robot (MO-CBS's call) and everyone in one group (no conflict at all)
+    k = len(old)
+    for g in (tuple(range(k)), (0,) * k):
+        want = find_conflicts_python(new, g, owner, size)
+        assert _compiled(find_conflicts, new, g, owner, size) == want
 
 
 def _unordered(c):
@@ -106,6 +133,9 @@ def test_every_kind_is_found_and_matched():
         assert c == py
     py, _ = _both(old, new, groups, (0,), owner, size, False)
     assert {x.kind for x in py} == {Kind.VERTEX, Kind.EDGE, Kind.RANGE}
+    full = find_conflicts_python(new, groups, owner, size)
+    assert {x.kind for x in full} == {Kind.VERTEX, Kind.EDGE, Kind.RANGE}
+    assert _compiled(find_conflicts, new, groups, owner, size) == full
 
 
 @needs_kernel
@@ -119,13 +149,22 @@ def test_bad_input_is_a_clear_error():
         scan(((0,), (1,)), (0, 1), (5,), {}, {}, {}, 2)
     with pytest.raises(TypeError):
         scan(((0,), (1,)), (0, 1), (0,), [], {}, {}, 2)
+    full = _kernel.conflicts().full
+    with pytest.raises(ValueError, match="empty path"):
+        full(((0,), ()), (0, 1), {}, 2)
+    with pytest.raises(ValueError, match="outside"):
+        full(((0,), (2,)), (0, 1), {}, 2)
+    with pytest.raises(IndexError, match="goal owner out of range"):
+        full(((0,), (1,)), (0, 1), {1: 7}, 2)
+    assert full((), (), {}, 3) == []
 
 
 @needs_kernel
 @settings(max_examples=40, deadline=None)
 @given(st.one_of(conflict_instances(), small_instances(max_side=4, max_agents=4)))
 def test_a_whole_solve_is_unchanged(inst):
-    """The same CT nodes and LA* expansions, plan and status with either scan."""
+    """The same CT nodes and LA* expansions, plan and status with either scan (LCBS uses
+    both scans, MO-CBS the full one)."""
     problem, order = inst
     saved = cf._SCAN
     runs = []
@@ -133,6 +172,8 @@ def test_a_whole_solve_is_unchanged(inst):
         for scan in (None, _kernel.conflicts()):
             cf._SCAN = scan
             r = lcbs(problem, order, max_expansions=20_000)
+            mo = mocbs(problem, order, max_expansions=2_000).result
+            runs.append((mo.status, mo.total, mo.stats.ct_expanded, mo.stats.ct_generated))
             runs.append(
                 (
                     r.status,
@@ -146,7 +187,7 @@ def test_a_whole_solve_is_unchanged(inst):
             )
     finally:
         cf._SCAN = saved
-    assert runs[0] == runs[1]
+    assert runs[:2] == runs[2:]
 
 
 @pytest.mark.parametrize(

@@ -1,5 +1,12 @@
-/* Compiled scan of planner.cbs.conflicts.child_conflicts: the conflicts of one group's
- * new paths against the others, found from the others' occupancy counts.
+/* Compiled conflict scans of planner.cbs.conflicts.
+ *
+ * full(paths, groups, goal_owner, size): find_conflicts_python, the same (kind, a, b, t,
+ * v, u) tuples in the same order. Its per-(time, cell) and per-(time, move) lists of
+ * agents are open-addressing tables of int64 keys to linked lists in insertion order
+ * (the Python dict-of-lists), so the scan creates no Python object but its output.
+ *
+ * scan(...): the scan of child_conflicts: the conflicts of one group's new paths against
+ * the others, found from the others' occupancy counts.
  *
  * scan(paths, groups, members, vertex, edge, goal_owner, size) returns a list of
  * (kind, a, b, t, v, u) tuples, kind 0 = VERTEX, 1 = EDGE, 2 = RANGE (target), in the
@@ -207,7 +214,223 @@ done:
     return out;
 }
 
+/* -- full scan ------------------------------------------------------------------------ */
+#define EMPTY INT64_MIN
+
+/* int64 key -> a list of agents (insertion order), or -> one value (the goal owners) */
+typedef struct {
+    int64_t *keys;
+    int32_t *head, *tail; /* first and last entry of the key's list (or the value in head) */
+    size_t mask;
+} Table;
+
+typedef struct {
+    int32_t *who, *next;
+    size_t n;
+} Entries;
+
+static int table_init(Table *tb, size_t want) {
+    size_t cap = 16;
+    while (cap < 2 * want) cap <<= 1;
+    tb->mask = cap - 1;
+    tb->keys = malloc(cap * sizeof(int64_t));
+    tb->head = malloc(cap * sizeof(int32_t));
+    tb->tail = malloc(cap * sizeof(int32_t));
+    if (!tb->keys || !tb->head || !tb->tail) return -1;
+    for (size_t i = 0; i < cap; i++) tb->keys[i] = EMPTY;
+    return 0;
+}
+
+static void table_free(Table *tb) {
+    free(tb->keys);
+    free(tb->head);
+    free(tb->tail);
+}
+
+/* the slot of key: where it is, or the empty slot where it goes */
+static inline size_t slot(const Table *tb, int64_t key) {
+    uint64_t h = (uint64_t)key * 0x9E3779B97F4A7C15ULL;
+    size_t i = (size_t)(h >> 20) & tb->mask;
+    while (tb->keys[i] != EMPTY && tb->keys[i] != key) i = (i + 1) & tb->mask;
+    return i;
+}
+
+/* append agent b to key's list */
+static inline void push(Table *tb, Entries *en, size_t i, int64_t key, int32_t b) {
+    int32_t e = (int32_t)en->n++;
+    en->who[e] = b;
+    en->next[e] = -1;
+    if (tb->keys[i] == EMPTY) {
+        tb->keys[i] = key;
+        tb->head[i] = e;
+    } else {
+        en->next[tb->tail[i]] = e;
+    }
+    tb->tail[i] = e;
+}
+
+static PyObject *c_full(PyObject *self, PyObject *args) {
+    PyObject *paths_o, *groups_o, *owner;
+    ll size;
+    if (!PyArg_ParseTuple(args, "OOO!L", &paths_o, &groups_o, &PyDict_Type, &owner, &size))
+        return NULL;
+    PyObject *out = NULL, *pseq = NULL, *gseq = NULL;
+    Path *paths = NULL;
+    ll *groups = NULL;
+    int64_t **cells = NULL;
+    Table occ = {0}, moves = {0}, own = {0};
+    Entries en = {0};
+    Py_ssize_t k = 0, opened = 0;
+    size_t total = 0;
+    int err = 0;
+
+    pseq = PySequence_Fast(paths_o, "full: paths must be a sequence of paths");
+    if (!pseq) goto fail;
+    gseq = PySequence_Fast(groups_o, "full: groups must be a sequence of ints");
+    if (!gseq) goto fail;
+    k = PySequence_Fast_GET_SIZE(pseq);
+    if (PySequence_Fast_GET_SIZE(gseq) < k) {
+        PyErr_SetString(PyExc_ValueError, "full: fewer groups than paths");
+        goto fail;
+    }
+    if (size <= 0) {
+        PyErr_SetString(PyExc_ValueError, "full: size must be positive");
+        goto fail;
+    }
+    paths = calloc((size_t)k + 1, sizeof(Path));
+    groups = malloc(((size_t)k + 1) * sizeof(ll));
+    cells = calloc((size_t)k + 1, sizeof(int64_t *));
+    if (!paths || !groups || !cells) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    for (Py_ssize_t i = 0; i < k; i++) {
+        PyObject *s = PySequence_Fast(PySequence_Fast_GET_ITEM(pseq, i),
+                                      "full: a path must be a sequence of cells");
+        if (!s) goto fail;
+        paths[i].seq = s;
+        paths[i].items = PySequence_Fast_ITEMS(s);
+        paths[i].n = PySequence_Fast_GET_SIZE(s);
+        opened = i + 1;
+        if (paths[i].n == 0) {
+            PyErr_SetString(PyExc_ValueError, "full: empty path");
+            goto fail;
+        }
+        cells[i] = malloc((size_t)paths[i].n * sizeof(int64_t));
+        if (!cells[i]) {
+            PyErr_NoMemory();
+            goto fail;
+        }
+        for (Py_ssize_t t = 0; t < paths[i].n; t++) {
+            ll v = cell(&paths[i], t, &err);
+            if (err) goto fail;
+            if (v < 0 || v >= size) {
+                PyErr_SetString(PyExc_ValueError, "full: a cell is outside [0, size)");
+                goto fail;
+            }
+            cells[i][t] = v;
+        }
+        total += (size_t)paths[i].n;
+        groups[i] = PyLong_AsLongLong(PySequence_Fast_GET_ITEM(gseq, i));
+        if (groups[i] == -1 && PyErr_Occurred()) goto fail;
+    }
+    /* the goal owners, as a table cell -> agent */
+    if (table_init(&own, (size_t)PyDict_GET_SIZE(owner) + 1) < 0 ||
+        table_init(&occ, total + 1) < 0 || table_init(&moves, total + 1) < 0) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    {
+        Py_ssize_t pos = 0;
+        PyObject *kk, *vv;
+        while (PyDict_Next(owner, &pos, &kk, &vv)) {
+            ll c = PyLong_AsLongLong(kk), a = PyLong_AsLongLong(vv);
+            if ((c == -1 || a == -1) && PyErr_Occurred()) goto fail;
+            if (c < 0 || c >= size) continue; /* no path visits it */
+            if (a < 0 || a > INT32_MAX) a = -1; /* as owner.get(v, -1) < 0: no owner */
+            size_t i = slot(&own, c);
+            own.keys[i] = c;
+            own.head[i] = (int32_t)a;
+        }
+    }
+    en.who = malloc((2 * total + 1) * sizeof(int32_t));
+    en.next = malloc((2 * total + 1) * sizeof(int32_t));
+    if (!en.who || !en.next) {
+        PyErr_NoMemory();
+        goto fail;
+    }
+    out = PyList_New(0);
+    if (!out) goto fail;
+    if (__builtin_mul_overflow((ll)total, size, &(ll){0}) ||
+        __builtin_mul_overflow((ll)total * size, size, &(ll){0})) {
+        PyErr_SetString(PyExc_OverflowError, "full: a key exceeds 64 bits");
+        goto fail;
+    }
+
+    for (Py_ssize_t b = 0; b < k; b++) {
+        ll gb = groups[b];
+        ll prev = -1;
+        const int64_t *p = cells[b];
+        for (Py_ssize_t t = 0; t < paths[b].n; t++) {
+            ll v = p[t];
+            /* the owner of v once parked there: its conflicts at v are target ones */
+            size_t oi = slot(&own, v);
+            ll pk = own.keys[oi] == EMPTY ? -1 : own.head[oi];
+            if (pk >= k) {
+                PyErr_SetString(PyExc_IndexError, "full: goal owner out of range");
+                goto fail;
+            }
+            if (pk >= 0 && t < paths[pk].n - 1) pk = -1;
+            if (pk >= 0 && pk != b && groups[pk] != gb && emit(out, 2, pk, b, t, v, -1) < 0)
+                goto fail;
+            ll key = (ll)t * size + v;
+            size_t i = slot(&occ, key);
+            if (occ.keys[i] != EMPTY && b != pk) {
+                for (int32_t e = occ.head[i]; e >= 0; e = en.next[e]) {
+                    int32_t o = en.who[e];
+                    if (o != pk && groups[o] != gb && emit(out, 0, o, b, t, v, -1) < 0)
+                        goto fail;
+                }
+            }
+            push(&occ, &en, i, key, (int32_t)b);
+            if (prev >= 0 && prev != v) {
+                ll ek = (((ll)t - 1) * size + prev) * size + v;
+                ll rk = (((ll)t - 1) * size + v) * size + prev;
+                size_t r = slot(&moves, rk);
+                if (moves.keys[r] != EMPTY) {
+                    for (int32_t e = moves.head[r]; e >= 0; e = en.next[e]) {
+                        int32_t o = en.who[e];
+                        if (groups[o] != gb && emit(out, 1, o, b, t - 1, prev, v) < 0) goto fail;
+                    }
+                }
+                push(&moves, &en, slot(&moves, ek), ek, (int32_t)b);
+            }
+            prev = v;
+        }
+    }
+    goto done;
+fail:
+    Py_CLEAR(out);
+done:
+    for (Py_ssize_t i = 0; i < opened; i++) Py_XDECREF(paths[i].seq);
+    if (cells)
+        for (Py_ssize_t i = 0; i < k; i++) free(cells[i]);
+    free(cells);
+    free(paths);
+    free(groups);
+    free(en.who);
+    free(en.next);
+    table_free(&occ);
+    table_free(&moves);
+    table_free(&own);
+    Py_XDECREF(pseq);
+    Py_XDECREF(gseq);
+    return out;
+}
+
 static PyMethodDef methods[] = {
+    {"full", c_full, METH_VARARGS,
+     "full(paths, groups, goal_owner, size): find_conflicts as (kind, a, b, t, v, u) tuples"},
     {"scan", c_scan, METH_VARARGS,
      "scan(paths, groups, members, vertex, edge, goal_owner, size): the new conflicts of"
      " child_conflicts as (kind, a, b, t, v, u) tuples, kind 0 vertex, 1 edge, 2 range"},
@@ -216,7 +439,7 @@ static PyMethodDef methods[] = {
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "planner._kernel._conflicts",
-    "Compiled conflict scan of planner.cbs.conflicts.child_conflicts; see"
+    "Compiled conflict scans of planner.cbs.conflicts; see"
     " planner/_kernel/__init__.py.",
     -1, methods, NULL, NULL, NULL, NULL,
 };

@@ -32,6 +32,20 @@ def find_conflicts(
     goal_owner: dict[int, int],
     size: int,
 ) -> list[Conflict]:
+    """:func:`find_conflicts_python`, in C when :mod:`planner._kernel` has it
+    (``_conflicts.c``: the same list in the same order)."""
+    if _SCAN is None:
+        return find_conflicts_python(paths, groups, goal_owner, size)
+    raw = _SCAN.full(paths, groups, goal_owner, size)
+    return [Conflict(_KINDS[k], a, b, t, v, u) for k, a, b, t, v, u in raw]
+
+
+def find_conflicts_python(
+    paths: Sequence[Sequence[int]],
+    groups: Sequence[int],
+    goal_owner: dict[int, int],
+    size: int,
+) -> list[Conflict]:
     """Every conflict of ``paths`` between agents of different groups.
 
     ``groups[i]``: agent i's group (agents of one group are planned jointly and never
@@ -196,7 +210,8 @@ def child_conflicts_python(
     return out
 
 
-#: the compiled scan of :func:`child_conflicts_python` (``None``: the Python one runs)
+#: the compiled scans of :func:`find_conflicts_python` and :func:`child_conflicts_python`
+#: (``None``: the Python ones run)
 _SCAN = _kernel.CONFLICTS
 _KINDS = (Kind.VERTEX, Kind.EDGE, Kind.RANGE)  #: the scan's kind codes 0, 1, 2
 
