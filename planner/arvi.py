@@ -96,6 +96,7 @@ from planner.stage1_info import (
     PlanStats,
     cells_of,
     first_gain,
+    hold_to_reread,
     joint_value,
     moves,
     to_targets,
@@ -375,6 +376,8 @@ class ArviPolicy:
                 tg = to_targets(self.domain.grid, joint, cfg.horizon, ())
             else:
                 tg = to_targets(self.domain.grid, joint, gain[0], gain[1])
+                if tg is None:  # noisy: the plan reads where the team stands, read again
+                    tg = hold_to_reread(self.domain, state.belief, joint, gain[1])
             if tg is not None or cfg.horizon >= cfg.max_horizon:
                 return tg
             cfg = replace(cfg, horizon=min(2 * cfg.horizon, cfg.max_horizon))

@@ -81,6 +81,7 @@ from planner.stage1_info import (
     PlanStats,
     cells_of,
     first_gain,
+    hold_to_reread,
     moves,
     repair,
     step_toward,
@@ -317,4 +318,7 @@ class SaiaPolicy:
         if gain is None:
             return None
         t, lms = gain
-        return to_targets(self.domain.grid, joint, t, lms)
+        tg = to_targets(self.domain.grid, joint, t, lms)
+        if tg is None:  # noisy: the branch reads where the team stands, read again
+            tg = hold_to_reread(self.domain, state.belief, joint, lms)
+        return tg

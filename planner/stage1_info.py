@@ -49,6 +49,14 @@ at least :data:`NOISY_SUPPORT_FLOOR`, on the landmarks' exact members; the execu
 noisy landmarks noisily and decides at ``1 - delta``. Once repeated readings push the
 contexts a landmark separates below the floor, that landmark stops being informative and
 the baseline moves on. With every landmark noise-free the floor is 0: the paper's model.
+
+A plan whose first observation needs nobody to move (the team already stands on the
+landmark: every round's information state starts afresh, so a re-read is credited) would
+be "no targets" to :func:`to_targets`, and the run would stop undecided. Under noise it is
+a re-read: :func:`hold_to_reread` holds the robots and reads those landmarks again, when
+their expected information gain (:func:`planner.observation.expected_information_gain`,
+the model CIMOP ranks by) under the current belief is positive. Noise-free, such a
+landmark was observed and is skipped, so this never happens: the paper's runs are unchanged.
 """
 
 from __future__ import annotations
@@ -58,10 +66,11 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 from planner.belief import Belief, observe
-from planner.cimop import DistanceCache
+from planner.cimop import EPS, DistanceCache
 from planner.domain import Domain
 from planner.grid import XY, Grid
 from planner.inference import Targets
+from planner.observation import expected_information_gain
 from planner.result import StopReason
 
 Info = tuple[int, ...]  #: per context index: bitmask of the posterior support (0: b(c) = 0)
@@ -257,6 +266,37 @@ def to_targets(
     if all(cells[r] == grid.xy(p[0]) for r, p in enumerate(joint)):
         return None
     return Targets(cells, tuple(landmarks))
+
+
+def hold_to_reread(
+    domain: Domain,
+    belief: Belief,
+    joint: Sequence[Sequence[int]],
+    landmarks: Sequence[int],
+) -> Targets | None:
+    """Noisy landmarks: every robot holds and ``landmarks`` (already occupied) are read again.
+
+    Keeps the landmarks whose re-read has positive expected information gain under
+    ``belief`` and their :meth:`planner.domain.Domain.observation_model`; ``None`` when none
+    has, or when every landmark is noise-free (a re-read then says nothing new).
+
+    >>> from planner.builtin import load_builtin
+    >>> d = load_builtin("salp-hardware")
+    >>> cave = d.landmark_index("cave")
+    >>> hold_to_reread(d, d.prior, [[0]], [cave]) is None  # noise-free: never a re-read
+    True
+    >>> n = d.with_accuracy(0.8)
+    >>> hold_to_reread(n, n.prior, [[0]], [cave]).landmarks == (cave,)
+    True
+    """
+    if not domain.noisy:
+        return None
+    keep = tuple(
+        i for i in landmarks if expected_information_gain(belief, domain.observation_model(i)) > EPS
+    )
+    if not keep:
+        return None
+    return Targets({r: domain.grid.xy(p[0]) for r, p in enumerate(joint)}, keep)
 
 
 def cells_of(grid: Grid, positions: Sequence[XY]) -> tuple[int, ...]:
