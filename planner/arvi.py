@@ -59,7 +59,9 @@ information state ``I_t``):
   to their cells at the first step where it observes something new (else at ``T``).
   **Changed:** when no robot would move (every informative slot is farther than ``T``)
   the round is planned again with ``2T``, up to :attr:`ArviConfig.max_horizon`; the
-  paper fixes ``T``.
+  paper fixes ``T``. Noisy landmarks: a plan whose first observation needs nobody to move
+  is a re-read of the landmark the team stands on, held and read again
+  (:func:`planner.stage1_info.hold_to_reread`) instead of "no targets" at every horizon.
 * Budget (:attr:`ArviConfig.seconds`, :attr:`ArviConfig.max_expansions`, per round): a
   pass stopped by it returns what it has (robots not yet planned hold) if no earlier pass
   finished. :attr:`ArviPolicy.log` records, per round, why it stopped

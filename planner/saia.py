@@ -45,7 +45,9 @@ information state ``I``):
   added (it can reach nothing that node cannot); no other pruning.
 * Branch selection: least final ``H``, then least ``g``, then shallowest. Execution is
   receding-horizon: robots go to their cells at the branch's first step that observes
-  something new, then the executor updates the belief and a new tree is grown.
+  something new, then the executor updates the belief and a new tree is grown. Noisy
+  landmarks: a branch whose first observation needs nobody to move is a re-read of the
+  landmark the team stands on (:func:`planner.stage1_info.hold_to_reread`), not "no targets".
 * Budget per round: at least :attr:`SaiaConfig.samples` iterations, and more (up to
   :attr:`SaiaConfig.max_samples`) while no branch gains information; the deadline and
   expansion budget stop it earlier. :attr:`SaiaPolicy.log` says why each round stopped.
