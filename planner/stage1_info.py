@@ -278,7 +278,7 @@ def hold_to_reread(
 
     Keeps the landmarks whose re-read has positive expected information gain under
     ``belief`` and their :meth:`planner.domain.Domain.observation_model`; ``None`` when none
-    has, or when every landmark is noise-free (a re-read then says nothing new).
+    has; a noise-free landmark is never read again (it would give the same member).
 
     >>> from planner.builtin import load_builtin
     >>> d = load_builtin("salp-hardware")
@@ -292,7 +292,10 @@ def hold_to_reread(
     if not domain.noisy:
         return None
     keep = tuple(
-        i for i in landmarks if expected_information_gain(belief, domain.observation_model(i)) > EPS
+        i
+        for i in landmarks
+        if not (m := domain.observation_model(i)).noise_free  # exact: the same member again
+        and expected_information_gain(belief, m) > EPS
     )
     if not keep:
         return None

@@ -11,6 +11,7 @@ expected information gain under the observation model is positive
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -90,3 +91,16 @@ def test_hold_to_reread_needs_information_gain() -> None:
     assert hold_to_reread(_one_landmark(None), d.prior, joint, [0]) is None
     # accuracy 0.5 on two members: a reading is independent of the context, gain 0
     assert hold_to_reread(_one_landmark(0.5), d.prior, joint, [0]) is None
+
+
+def test_hold_to_reread_skips_noise_free_landmarks_of_a_noisy_domain() -> None:
+    """A mixed domain: the exact landmark would read the same member again, so no re-read."""
+    noisy = _one_landmark(ACCURACY)
+    extra = Landmark(
+        "l1", (3, 0), Configuration.PAIR, ((2, 0), (3, 0)), (frozenset("a"), frozenset("b"))
+    )
+    d = replace(noisy, landmarks=(*noisy.landmarks, extra))
+    assert d.noisy and d.observation_model(1).noise_free
+    tg = hold_to_reread(d, d.prior, [[0], [1]], [0, 1])
+    assert tg is not None and tg.landmarks == (0,)
+    assert hold_to_reread(d, d.prior, [[2], [3]], [1]) is None
