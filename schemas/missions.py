@@ -156,6 +156,14 @@ class MissionRequest(Model):
         " (ids r0..r<n-1>)",
     )
     stage1: Stage1 = Field(default=Stage1.CIMOP, description="the stage-1 algorithm")
+    stage2: str = Field(
+        default="lcbs",
+        max_length=16,
+        description="the stage-2 planner, a registry name that takes an order (lcbs, cbs,"
+        " scalarized, mocbs, anytime; GET /algorithms). 'anytime' emits 'progress' events"
+        " (best total, lower bound, gap per objective, elapsed) while it runs, and its plan"
+        " event reports the final total, bound and gap",
+    )
     algorithm: Stage1 | None = Field(
         default=None,
         description="deprecated (one version): the old name of stage1",
@@ -206,6 +214,7 @@ class MissionInfo(Model):
     id: Name
     domain: Name
     stage1: str
+    stage2: str = Field(default="lcbs", description="the stage-2 planner")
     algorithm: str = Field(
         description="deprecated (one version): the same as stage1",
         json_schema_extra={"deprecated": True},

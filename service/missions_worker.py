@@ -14,6 +14,9 @@ from typing import Any
 #: an inline ``mrcussp-domain`` document (parsed once per worker, cached by its digest)
 DomainSpec = str | tuple[str, str]
 
+#: the default LA*/CBS expansion budget of one planning step
+MAX_EXPANSIONS = 2_000_000
+
 _INLINE: dict[str, Any] = {}
 
 
@@ -51,7 +54,7 @@ def inference_round(
     round_no: int,
     time_limit: float,
     accuracy: float | None = None,
-    max_expansions: int = 2_000_000,
+    max_expansions: int = MAX_EXPANSIONS,
 ) -> dict[str, Any]:
     """The next stage-1 round for the robots at ``positions`` (the live ones, in order).
 
@@ -130,17 +133,79 @@ def inference_round(
         }
 
 
+#: at most this many progress points per anytime solve (a mission keeps its events)
+MAX_PROGRESS = 40
+#: seconds between two progress points sent (the first plan's is always sent)
+PROGRESS_INTERVAL = 0.2
+
+
+class ProgressSender:
+    """Progress of one anytime solve, for ``solve_stage2(progress=...)``: kept in
+    :attr:`trace` and sent, one JSON datagram per point, to ``address`` (the mission's
+    :func:`service.missions.progress.progress_channel`; ``None``: kept only).
+
+    Throttled to one point per :data:`PROGRESS_INTERVAL` (the first always) and at most
+    :data:`MAX_PROGRESS`; the socket is non-blocking and a point it cannot take is dropped,
+    so the solve never waits for the event loop."""
+
+    def __init__(self, address: str | None) -> None:
+        import socket
+
+        self.address = address
+        self.trace: list[dict[str, Any]] = []
+        self._last = float("-inf")
+        self._sock: Any = None
+        if address is not None and hasattr(socket, "AF_UNIX"):
+            self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+            self._sock.setblocking(False)
+
+    def __call__(self, p: Any) -> None:
+        import json
+        import time
+
+        now = time.monotonic()
+        if len(self.trace) >= MAX_PROGRESS or (self.trace and now - self._last < PROGRESS_INTERVAL):
+            return
+        pt = {
+            "seconds": round(float(p.seconds), 4),
+            "iteration": int(p.iteration),
+            "kind": str(p.kind),
+            "total": [float(v) for v in p.total],
+            "lower_bound": [float(v) for v in p.lower_bound],
+            "gap": [float(v) for v in p.gap],
+        }
+        self.trace.append(pt)
+        self._last = now
+        if self._sock is not None:
+            try:
+                self._sock.sendto(json.dumps(pt).encode(), self.address)
+            except OSError:  # buffer full, or the listener is gone: the solve goes on
+                pass
+
+    def close(self) -> None:
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+
 def navigation_plan(
     domain_name: DomainSpec,
     context: str,
     positions: list[tuple[int, int]],
     goals: list[tuple[int, int]],
     time_limit: float,
-    max_expansions: int = 2_000_000,
+    max_expansions: int = MAX_EXPANSIONS,
+    stage2: str = "lcbs",
+    progress: str | None = None,
 ) -> dict[str, Any]:
-    """Stage 2: one LCBS plan from ``positions`` to ``goals`` under ``context``'s order."""
+    """Stage 2: one plan from ``positions`` to ``goals`` under ``context``'s order, by the
+    registry's ``stage2`` planner (:func:`planner.algorithms.solve_stage2`: validated).
+
+    ``progress``: where an anytime solve sends its progress points (:class:`ProgressSender`);
+    the points are also returned (``trace``), with ``total``, ``lower_bound`` and ``gap``
+    (per objective, the objectives' own order)."""
+    from planner.algorithms import solve_stage2
     from planner.executor import default_search_config
-    from planner.lcbs import lcbs
     from planner.problem import MapfProblem
 
     dom = _domain(domain_name)
@@ -150,17 +215,37 @@ def navigation_plan(
         tuple((int(x), int(y)) for x, y in positions),
         tuple((int(x), int(y)) for x, y in goals),
     )
-    res = lcbs(
-        problem,
-        dom.order_of(context).ranks,
-        time_limit=time_limit,
-        max_expansions=max_expansions,
-        config=default_search_config(),
-    )
+    sender = ProgressSender(progress)
+    try:
+        out = solve_stage2(
+            problem,
+            stage2,
+            dom.order_of(context).ranks,
+            time_limit=time_limit,
+            max_expansions=max_expansions,
+            config=default_search_config(),
+            progress=sender,
+        )
+    finally:
+        sender.close()
+    res = out.result
+    ok = res.solved and not out.violations
+    lb = res.lower_bound
     return {
-        "status": res.status.value,
-        "paths": [[list(c) for c in p] for p in res.paths] if res.solved else [],
-        "costs": [[float(v) for v in c] for c in res.costs] if res.solved else [],
+        "status": res.status.value if not out.violations else "invalid",
+        "reason": res.reason.value,
+        "algorithm": str(out.stage2),
+        "paths": [[list(c) for c in p] for p in res.paths] if ok else [],
+        "costs": [[float(v) for v in c] for c in res.costs] if ok else [],
+        "total": [float(v) for v in res.total] if ok else [],
+        "lower_bound": None if lb is None else [float(v) for v in lb],
+        "gap": (
+            None
+            if lb is None or not ok
+            else [float(a) - float(b) for a, b in zip(res.total, lb, strict=True)]
+        ),
+        "violations": [str(v) for v in out.violations],
+        "trace": sender.trace,
     }
 
 

@@ -4,6 +4,7 @@
 - :mod:`~service.missions.events`: the event log and its bounded stream readers;
 - :mod:`~service.missions.mission`: a mission's inputs from the hub, checks and reports;
 - :mod:`~service.missions.speculation`: speculative stage 2;
+- :mod:`~service.missions.progress`: anytime stage-2 progress from the solver process;
 - :mod:`~service.missions.execution`: dispatch, wait, sense;
 - :mod:`~service.missions.controller`: the rounds (:class:`Mission`);
 - :mod:`~service.missions.manager`: every mission of the process

@@ -33,13 +33,21 @@ from schemas.missions import TERMINAL, MissionStatus, MissionStatusMessage, miss
 from service import missions_worker as mw
 from service.missions.execution import Execution
 from service.missions.mission import MissionError, log
-from service.missions.speculation import Result
+from service.missions.progress import Point, progress_channel
+from service.missions.speculation import SOLVED, Result
 from service.missions.state import Team
 from service.pool import Overloaded, PoolClosed, WorkerCrashed, WorkerTimeout
 
 EPS = 1e-9
 MAX_ROUNDS = 100
 MAX_REPLANS = 200
+
+
+def stage2_summary(res: Result) -> dict[str, Any]:
+    """What the ``plan`` event says of the stage-2 solve: the planner, its status and stop
+    reason, the plan's total, the certified lower bound and the gap per objective (the
+    objectives' own order; ``None`` where the planner reports no bound)."""
+    return {k: res.get(k) for k in ("algorithm", "status", "reason", "total", "lower_bound", "gap")}
 
 
 class Mission(Execution):
@@ -181,11 +189,17 @@ class Mission(Execution):
         if st.replans > MAX_REPLANS:
             raise MissionError("too many replans")
         res, speculative = await self._stage2_plan(live)
-        if res["status"] != "optimal":
-            raise MissionError(f"stage-2 LCBS: {res['status']}")
+        if res["status"] not in SOLVED:
+            raise MissionError(f"stage-2 {res.get('algorithm', 'lcbs')}: {res['status']}")
         paths = [[(int(c[0]), int(c[1])) for c in p] for p in res["paths"]]
         await self._dispatch(
-            Phase.EXECUTION, live, paths, [], res["costs"], speculative=speculative
+            Phase.EXECUTION,
+            live,
+            paths,
+            [],
+            res["costs"],
+            speculative=speculative,
+            stage2=stage2_summary(res),
         )
         # the other contexts' solves only now: killing a running one respawns its
         # worker, which would compete with the dispatch for the CPU
@@ -198,16 +212,37 @@ class Mission(Execution):
         assert ctx is not None
         res = await self._take_speculation(live)
         if res is not None:
+            for pt in res.get("trace", []):  # solved ahead: its progress, as it went then
+                self._progress(pt, ctx, speculative=True)
             return res, True
-        res = await self._plan_job(
-            mw.navigation_plan,
-            self.dspec,
-            ctx,
-            [self.cell(r) for r in live],
-            [self.goal(r) for r in live],
-            self.ctx.config.time_limit,
-        )
+        async with progress_channel(lambda pt: self._progress(pt, ctx)) as address:
+            res = await self._plan_job(
+                mw.navigation_plan,
+                self.dspec,
+                ctx,
+                [self.cell(r) for r in live],
+                [self.goal(r) for r in live],
+                self.ctx.config.time_limit,
+                mw.MAX_EXPANSIONS,
+                self.st.stage2,
+                address,
+            )
         return res, False
+
+    def _progress(self, pt: Point, context: str, speculative: bool = False) -> None:
+        """One ``progress`` event: an anytime stage-2 point (best total, lower bound and gap
+        per objective, in the objectives' own order; seconds since the solve started)."""
+        self.emit(
+            "progress",
+            {
+                **pt,
+                "objectives": list(self.dom.costs.names),
+                "context": context,
+                "stage2": self.st.stage2,
+                "speculative": speculative,
+                "step": self.st.step,
+            },
+        )
 
     def _missing_capability(self, n_live: int) -> str | None:
         """Why stage 1 cannot go on, when it is the team size; ``None`` otherwise."""

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from typing import Any
 
 from planner.belief import Belief, entropy, update
 from planner.errors import InvalidProblem
@@ -65,6 +66,7 @@ class Execution(Speculation):
         teams: list[Team],
         costs: list[list[int | float]] | None = None,
         speculative: bool = False,
+        stage2: dict[str, Any] | None = None,
     ) -> None:
         st = self.st
         st.plan_id += 1
@@ -103,6 +105,7 @@ class Execution(Speculation):
                 "paths": {r: [list(c) for c in p] for r, p in zip(ids, paths, strict=True)},
                 "costs": None if costs is None else dict(zip(ids, costs, strict=True)),
                 "speculative": speculative,
+                **({} if stage2 is None else {"stage2": stage2}),
             },
         )
 

@@ -21,6 +21,7 @@ from typing import Any, Protocol
 
 from pydantic import ValidationError
 
+from planner.algorithms import UnknownAlgorithm, parse_stage2
 from planner.domain import Domain, parse_domain
 from planner.errors import InvalidProblem
 from schemas.domain import DomainRef
@@ -315,6 +316,7 @@ class MissionManager:
                 dom.with_accuracy(req.accuracy)
             except InvalidProblem as exc:
                 raise MissionError(str(exc), "body.accuracy") from None
+        stage2 = _stage2(req.stage2)
         mid = req.id or uuid.uuid4().hex[:12]
         if mid in self.missions or await self.store.row(mid) is not None:
             raise MissionError(f"mission {mid!r} exists", "body.id")
@@ -323,6 +325,7 @@ class MissionManager:
             domain=label,
             digest=None if inline is None else inline[0],
             algorithm=req.stage1.value,
+            stage2=stage2,
             true_context=req.true_context,
             owner=owner,
             robots=ids,
@@ -380,6 +383,21 @@ def _restore_robots(m: Mission, info: MissionInfo) -> None:
         if rs is not None:
             rs.alive, rs.cell, rs.plan_id = ri.alive, ri.cell, ri.plan_id
             rs.state = None if ri.state is None else AgentState(ri.state)
+
+
+def _stage2(name: str) -> str:
+    """The request's stage-2 planner, checked against the registry (one that takes the
+    inferred context's order); a :class:`MissionError` on ``body.stage2`` otherwise."""
+    try:
+        choice = parse_stage2(name)
+    except UnknownAlgorithm as exc:
+        raise MissionError(str(exc), "body.stage2") from None
+    if not choice.info.takes_order:
+        raise MissionError(
+            f"{choice} takes no order: a mission plans under the inferred context's order",
+            "body.stage2",
+        )
+    return str(choice)
 
 
 def _short(exc: Exception) -> str:

@@ -320,6 +320,7 @@ class MissionBase:
             owner=st.owner,
             domain=st.domain,
             stage1=st.algorithm,
+            stage2=st.stage2,
             algorithm=st.algorithm,
             status=st.status,
             detail=st.detail,

@@ -23,6 +23,9 @@ from service.pool import Overloaded, PoolClosed, WorkerCrashed, WorkerTimeout
 SpecKey = tuple[str, tuple[str, ...], tuple[Cell, ...]]
 #: a stage-2 result of :func:`service.missions_worker.navigation_plan` (plain data)
 Result = dict[str, Any]
+#: the statuses of a stage-2 result with a plan (``feasible``: an anytime planner's best
+#: plan when its budget ended, not proved optimal)
+SOLVED = ("optimal", "feasible")
 
 
 class Speculation(MissionBase):
@@ -99,6 +102,8 @@ class Speculation(MissionBase):
                 cells,
                 goals,
                 cfg.time_limit,
+                mw.MAX_EXPANSIONS,
+                self.st.stage2,
                 timeout=cfg.time_limit + cfg.grace,
             )
         except (Overloaded, WorkerCrashed, WorkerTimeout, PoolClosed):
@@ -168,7 +173,7 @@ class Speculation(MissionBase):
             self._drop_speculation(self._spec_mismatch(live))
             return None
         res = await task
-        if res is not None and res["status"] == "optimal":
+        if res is not None and res["status"] in SOLVED:
             self.emit(
                 "speculation_used",
                 {"context": ctx, "solve_seconds": round(res["seconds"], 3), "step": self.st.step},

@@ -63,6 +63,7 @@ class MissionRecord(_State):
     domain: str  #: the reported name: a built-in one, or ``inline:<name>:<digest>``
     digest: str | None = None  #: the inline domain's digest, ``None`` for a built-in one
     algorithm: str
+    stage2: str = "lcbs"  #: the stage-2 planner's registry name
     true_context: str | None = None
     owner: str | None = None
     robots: list[str]
