@@ -23,8 +23,13 @@ from planner.builtin import resolve_domain
 from planner.problem import MapfProblem
 from planner.validate import validate_plan
 from robot_agent.launch import Fleet
+from schemas.missions import AgentState
 from service import missions_worker as mw
+from service.missions import Mission
+from service.missions.controller import stage2_summary
 from service.missions.progress import progress_channel
+from service.missions.state import MissionRecord
+from tests.test_missions_speculation import Ctx
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -115,6 +120,104 @@ def test_a_sender_without_listener_never_blocks_and_keeps_a_capped_trace(tmp_pat
         mw.PROGRESS_INTERVAL = mw_interval
         s.close()
     assert len(s.trace) == mw.MAX_PROGRESS
+
+
+def _warehouse_mission(stage2: str = "anytime") -> Mission:
+    """All 35 warehouse robots on their starts, the belief collapsed to ``congested``:
+    the first anytime plan is not optimal there, LNS improves it."""
+    dom = resolve_domain("warehouse")
+    ids = [f"r{i}" for i in range(dom.max_robots)]
+    rec = MissionRecord(
+        id="w",
+        domain="warehouse",
+        algorithm="cimop",
+        stage2=stage2,
+        robots=ids,
+        belief=[1.0 if c == "congested" else 0.0 for c in dom.context_names],
+        trajectories={r: [dom.starts[i]] for i, r in enumerate(ids)},
+        inferred="congested",
+    )
+    ctx = Ctx()
+    ctx.config.time_limit = 3.0
+    m = Mission(rec, dom, "warehouse", ctx)
+    for i, r in enumerate(ids):
+        st = m.robots[r]
+        st.alive, st.cell, st.state = True, dom.starts[i], AgentState.DONE
+    return m
+
+
+def test_the_controller_turns_a_fresh_solve_into_progress_events() -> None:
+    """The controller's own stage-2 path (the pool stand-in runs the real solve in a
+    thread; the points come over the real channel): ``progress`` events while it runs,
+    monotone, then the result that the plan event summarises."""
+    m = _warehouse_mission()
+
+    async def go() -> dict[str, Any]:
+        res, speculative = await m._stage2_plan(m.live())
+        assert not speculative
+        return res
+
+    res = asyncio.run(go())
+    progress = [e["data"] for e in m.events if e["type"] == "progress"]
+    assert progress and progress == [
+        {
+            **pt,
+            "objectives": list(m.dom.costs.names),
+            "context": "congested",
+            "stage2": "anytime",
+            "speculative": False,
+            "step": 0,
+        }
+        for pt in res["trace"]
+    ]
+    _assert_monotone(progress, list(m.dom.order_of("congested").ranks))
+    s2 = stage2_summary(res)
+    assert s2["algorithm"] == "anytime" and s2["total"] == res["total"]
+    assert s2["gap"] is not None and s2["lower_bound"] is not None
+
+
+def test_a_used_speculation_emits_its_trace_marked_speculative() -> None:
+    m = _warehouse_mission()
+    live = m.live()
+    trace = [
+        {
+            "seconds": 0.1,
+            "iteration": 0,
+            "kind": "first",
+            "total": [9, 9, 9],
+            "lower_bound": [5, 5, 5],
+            "gap": [4, 4, 4],
+        },
+    ]
+
+    async def go() -> bool:
+        done: asyncio.Future[dict[str, Any]] = asyncio.get_running_loop().create_future()
+        done.set_result({"status": "feasible", "seconds": 0.2, "trace": trace, "paths": []})
+        m.spec[m._spec_key("congested", live)] = done  # type: ignore[assignment]
+        _, speculative = await m._stage2_plan(live)
+        return speculative
+
+    assert asyncio.run(go())
+    (ev,) = [e["data"] for e in m.events if e["type"] == "progress"]
+    assert ev["speculative"] is True and ev["total"] == [9, 9, 9]
+    assert "speculation_used" in [e["type"] for e in m.events]
+
+
+def test_lcbs_missions_emit_no_progress() -> None:
+    m = _warehouse_mission("lcbs")
+    dom = m.dom
+    ids = m.live()[:4]
+    for r in m.live()[4:]:
+        m.st.lost.append(r)
+
+    async def go() -> dict[str, Any]:
+        res, _ = await m._stage2_plan(ids)
+        return res
+
+    res = asyncio.run(go())
+    assert res["status"] == "optimal" and res["trace"] == []
+    assert not [e for e in m.events if e["type"] == "progress"]
+    assert stage2_summary(res)["gap"] == [0.0] * len(dom.costs.names)
 
 
 @pytest.mark.parametrize(
