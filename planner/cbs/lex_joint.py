@@ -20,35 +20,11 @@ import heapq
 from collections.abc import Sequence
 
 from planner.budget import Budget
-from planner.cbs.joint import heuristic_sum, joint_moves, park_options
+from planner.cbs.joint import heuristic_sum, joint_moves, member_options, park_options
 from planner.constraints import AgentConstraints, ConflictTable
 from planner.lastar import CHECK_EVERY, LowLevelEnv, SinglePath
 
 JointKey = tuple[int, tuple[int, ...], int]
-
-
-class GroupIndex:
-    """Members of each group of a grouping ``groups`` (agent -> group id), cached.
-
-    A CT node stores its grouping as a tuple; many nodes share one, so the member lists
-    are built once per distinct grouping.
-    """
-
-    __slots__ = ("_tables",)
-
-    def __init__(self) -> None:
-        self._tables: dict[tuple[int, ...], dict[int, tuple[int, ...]]] = {}
-
-    def members(self, groups: tuple[int, ...], gid: int) -> tuple[int, ...]:
-        """The agents (ascending) whose group in ``groups`` is ``gid``."""
-        table = self._tables.get(groups)
-        if table is None:
-            acc: dict[int, list[int]] = {}
-            for i, g in enumerate(groups):
-                acc.setdefault(g, []).append(i)
-            table = {g: tuple(m) for g, m in acc.items()}
-            self._tables[groups] = table
-        return table[gid]
 
 
 def plan_joint(
@@ -69,6 +45,7 @@ def plan_joint(
         if hs[i][starts[i]] is None:
             return None
     use_table = table.last_time >= 0
+    tab = table if use_table else None
     t_stat = max(max(c.last_time for c in cons), table.last_time) + 1
     horizon = env.horizon if env.horizon is not None else -1
     full = (1 << k) - 1
@@ -109,28 +86,9 @@ def plan_joint(
             env.horizon_hits += 1
             continue
         ct = nt if nt < t_stat else t_stat
-        # per-member options: (cell, packed cost, conflicts with outside agents)
-        options: list[list[tuple[int, int, int]]] = []
-        dead = False
-        for i in range(k):
-            v = pos[i]
-            if mask >> i & 1:
-                options.append([(v, 0, 0)])
-                continue
-            ci = cons[i]
-            hi = hs[i]
-            opts = []
-            for u in (*nbrs[v], v):
-                if hi[u] is None or ci.blocked(v, u, t):
-                    continue
-                c = wait[v] if u == v else move[u]
-                n = table.step_conflicts(v, u, t) if use_table else 0
-                opts.append((u, c, n))
-            if not opts:
-                dead = True
-                break
-            options.append(opts)
-        if dead:
+        # per member: (cell, packed cost, conflicts with outside agents)
+        options = member_options(pos, mask, t, nbrs, move, wait, hs, cons, tab)
+        if options is None:
             continue
         later_nt = (lambda i, nt=nt: later(i, nt)) if use_table else None
         for npos, step, ncon in joint_moves(pos, options):
