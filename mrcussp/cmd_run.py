@@ -21,6 +21,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--stage1", default="cimop", help="stage-1 algorithm: cimop (default), arvi or saia"
     )
+    p.add_argument(
+        "--stage2",
+        default="lcbs",
+        help="stage-2 planner: lcbs (default) or another that takes an order"
+        " (cbs, scalarized, anytime, mocbs)",
+    )
     p.add_argument("--true-context", required=True, help="the context the world is in")
     p.add_argument("--robots", type=int, default=None, help="use the first N robots")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulation (default 0)")
@@ -49,11 +55,12 @@ def run(args: argparse.Namespace) -> int:
     from mrcussp.errors import EXIT_INTERNAL, EXIT_NO_PLAN, EXIT_OK, EXIT_UNDETERMINED, UsageError
     from planner.algorithms import parse_stage1
     from planner.builtin import resolve_domain
-    from planner.executor import Limits, RunStatus
+    from planner.executor import Limits, RunStatus, executable_stage2
     from planner.pipeline import run_pipeline
     from planner.validate import validate_plan
 
     stage1 = parse_stage1(args.stage1)
+    stage2 = executable_stage2(args.stage2)
     if args.robots is not None and args.robots < 1:
         raise UsageError(f"--robots must be at least 1, got {args.robots}")
     if args.slip is not None and not (0.0 <= args.slip < 1.0):
@@ -80,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         domain,
         args.true_context,
         stage1=stage1,
+        stage2=stage2,
         robots=args.robots,
         seed=args.seed,
         slip=args.slip,
@@ -102,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         inf = res.inference
         print(
             f"status: {res.status.value}; domain {res.domain}; stage 1 {res.stage1};"
+            f" stage 2 {res.stage2};"
             f" robots {len(res.trajectories)}; seed {res.seed}; slip {res.slip}"
         )
         print(

@@ -33,8 +33,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 
+from planner.algorithms import Stage2Choice, parse_stage2, solve_stage2
 from planner.costs import Number
 from planner.domain import Domain
+from planner.errors import InvalidProblem
 from planner.grid import XY
 from planner.inference import (
     InferenceResult,
@@ -45,7 +47,6 @@ from planner.inference import (
     Targets,
     run_inference,
 )
-from planner.lcbs import lcbs
 from planner.problem import MapfProblem
 from planner.result import PlanResult, Status
 from planner.validate import recompute_quantised
@@ -96,6 +97,22 @@ class NavigationResult:
 
 
 # -- stage 2 --------------------------------------------------------------------------------
+def executable_stage2(stage2: Stage2Choice | str) -> Stage2Choice:
+    """``stage2`` parsed, if it returns one plan to execute (it takes an order); else raise
+    :class:`InvalidProblem` (MO-CBS's frontier query without an order, BB-MO-CBS-k).
+
+    >>> str(executable_stage2("anytime")), str(executable_stage2("lcbs"))
+    ('anytime', 'lcbs')
+    """
+    choice = parse_stage2(stage2)
+    if not choice.info.takes_order:
+        raise InvalidProblem(
+            f"stage 2 {choice} returns a Pareto set, not one plan to execute:"
+            " choose a planner that takes an order"
+        )
+    return choice
+
+
 def navigate(
     domain: Domain,
     context: str,
@@ -105,9 +122,13 @@ def navigate(
     slip: float = 0.0,
     seed: int = 0,
     limits: Limits | None = None,
+    stage2: Stage2Choice | str = "lcbs",
 ) -> NavigationResult:
-    """Stage 2: LCBS to the goals under ``context``'s order; replan after every deviation."""
+    """Stage 2: ``stage2`` (LCBS by default; any registry planner that takes an order) to the
+    goals under ``context``'s order; replan after every deviation. ``status`` is the last
+    plan's: ``optimal``, or ``feasible`` for an anytime plan stopped at its budget."""
     lim = limits or Limits()
+    choice = executable_stage2(stage2)
     t0 = time.monotonic()
     order = domain.order_of(context)
     rng = random.Random(seed * 2 + 3)
@@ -124,17 +145,18 @@ def navigate(
             status = Status.TIMEOUT
             break
         problem = MapfProblem(domain.grid, domain.costs, positions, goals_t)
-        res = lcbs(
+        res = solve_stage2(
             problem,
+            choice,
             order.ranks,
             time_limit=remaining,
             max_expansions=lim.max_expansions,
             config=lim.search,
-        )
+        ).result
         if first is None:
             first = res
+        status = res.status
         if not res.solved:
-            status = res.status
             break
         plan = pad_paths(res.paths)
         deviated = False

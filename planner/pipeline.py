@@ -27,7 +27,7 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from planner.algorithms import Stage1, make_policy
+from planner.algorithms import Stage1, Stage2Choice, make_policy
 from planner.costs import Number
 from planner.domain import Domain
 from planner.errors import InvalidProblem
@@ -37,6 +37,7 @@ from planner.executor import (
     Limits,
     NavigationResult,
     RunStatus,
+    executable_stage2,
     navigate,
     run_inference,
 )
@@ -67,6 +68,7 @@ class PipelineResult:
     seed: int
     slip: float
     domain_noisy: bool = False  #: some landmark reads with noise (stage 1 decides at 1 - delta)
+    stage2: str = "lcbs"  #: the stage-2 planner's registry name
 
     @property
     def stage1_steps(self) -> int:
@@ -79,6 +81,7 @@ class PipelineResult:
             "status": self.status.value,
             "domain": self.domain,
             "stage1": self.stage1,
+            "stage2": self.stage2,
             "robots": len(self.trajectories),
             "seed": self.seed,
             "slip": self.slip,
@@ -122,9 +125,11 @@ def run_pipeline(
     seed: int = 0,
     slip: float | None = None,
     limits: Limits | None = None,
+    stage2: Stage2Choice | str = "lcbs",
 ) -> PipelineResult:
-    """Stage 1 then stage 2 for the first ``robots`` robots of ``domain``."""
+    """Stage 1 then stage 2 (``stage2``, LCBS by default) for the first ``robots`` robots."""
     lim = limits or Limits()
+    stage2 = executable_stage2(stage2)  # refused before stage 1 runs, not after
     p = slip if slip is not None else domain.slip
     if not (0.0 <= p < 1.0):
         raise InvalidProblem(f"slip must be in [0, 1), got {p}")
@@ -146,9 +151,11 @@ def run_pipeline(
         now = domain.at_step(inf.steps)  # stage 2 sees the fire as it stands (planner.fire)
         problem = MapfProblem(now.grid, now.costs, here, goals)
         t = time.monotonic()
-        nav = navigate(now, inf.inferred_context, here, goals, slip=p, seed=seed, limits=lim)
+        nav = navigate(
+            now, inf.inferred_context, here, goals, slip=p, seed=seed, limits=lim, stage2=stage2
+        )
         t2 = time.monotonic() - t
-        if nav.status is Status.OPTIMAL:
+        if nav.status in (Status.OPTIMAL, Status.FEASIBLE):
             total = nav.total
             status = (
                 RunStatus.SOLVED
@@ -180,4 +187,5 @@ def run_pipeline(
         seed=seed,
         slip=p,
         domain_noisy=domain.noisy,
+        stage2=str(stage2),
     )

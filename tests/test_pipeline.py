@@ -139,6 +139,8 @@ def test_cli_run_text_and_errors(capsys: pytest.CaptureFixture[str]) -> None:
         ["run", "salp", "--true-context", "nominal", "--slip", "2"],
         ["run", "no-such-domain", "--true-context", "nominal"],
         ["run", "/nonexistent/domain.json", "--true-context", "nominal"],
+        ["run", "salp", "--true-context", "nominal", "--stage2", "magic"],
+        ["run", "salp", "--true-context", "nominal", "--stage2", "bbmocbs-2"],  # a Pareto set
     ]
     for argv in bad:
         assert main(argv) == 2, argv
@@ -159,3 +161,29 @@ def test_stage2_plans_on_the_fire_as_it_stands_when_stage1_ends() -> None:
     assert res.stage2_problem.costs.objectives[1].layer.tolist() != (
         d.costs.objectives[1].layer.tolist()
     )
+
+
+@pytest.mark.parametrize("stage2", ["anytime", "cbs", "scalarized"])
+def test_run_executes_any_stage2_planner_that_takes_an_order(stage2: str) -> None:
+    # the same stage 1, then the chosen registry planner; its plan validates and the
+    # executed total is recomputed from the trajectories, never taken from the planner
+    d = load_builtin("salp")
+    lcbs = run_pipeline(d, "coral-sensitive", robots=5, seed=1, limits=LIM)
+    res = run_pipeline(d, "coral-sensitive", robots=5, seed=1, limits=LIM, stage2=stage2)
+    assert res.status is RunStatus.SOLVED and res.stage2 == stage2
+    assert res.inference.trajectories == lcbs.inference.trajectories
+    nav = res.navigation
+    assert nav is not None and nav.first_plan is not None and res.stage2_problem is not None
+    assert nav.first_plan.algorithm.startswith(stage2[:3])
+    if stage2 != "cbs":  # cbs plans the leading objective alone: its costs are that problem's
+        plan = nav.first_plan
+        assert validate_plan(res.stage2_problem, plan.paths, plan.costs) == []
+    # lexicographic planners cannot beat LCBS's optimum under the inferred order
+    rank = d.order_of("coral-sensitive").ranks
+    assert [res.total[i] for i in rank] >= [lcbs.total[i] for i in rank]
+    assert res.to_json()["stage2"] == stage2
+
+
+def test_bbmocbs_is_refused_as_a_stage2_to_execute() -> None:
+    with pytest.raises(InvalidProblem, match="Pareto set"):
+        run_pipeline(load_builtin("salp"), "nominal", robots=3, limits=LIM, stage2="bbmocbs-2")
