@@ -26,6 +26,15 @@ KEY_PREFIX = "mrcussp/v1"
 Topic = Literal["pose", "observation", "heartbeat", "plan"]
 
 Probability = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+#: a belief's Shannon entropy (BeliefUpdate, MissionInfo)
+ShannonBits = Annotated[
+    float, Field(ge=0, allow_inf_nan=False, description="Shannon entropy of the belief, in bits")
+]
+#: P(the most likely context is not the true one) (BeliefUpdate, MissionInfo)
+ErrorProbability = Annotated[
+    Probability,
+    Field(description="probability that the most likely context is not the true one"),
+]
 Stamp = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
 
@@ -89,12 +98,8 @@ class BeliefUpdate(_Message):
     context: Name | None = Field(
         default=None, description="the inferred context once collapsed (or, noisy, decided)"
     )
-    shannon_entropy: Annotated[float, Field(ge=0, allow_inf_nan=False)] = Field(
-        default=0.0, description="Shannon entropy of the belief, in bits"
-    )
-    error_probability: Probability = Field(
-        default=0.0, description="probability that the most likely context is not the true one"
-    )
+    shannon_entropy: ShannonBits = 0.0
+    error_probability: ErrorProbability = 0.0
     decided: bool = Field(
         default=False,
         description="stage 1's stop rule holds: collapsed, or (noisy landmarks) the most"

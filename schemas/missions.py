@@ -30,7 +30,15 @@ from schemas.common import (
 )
 from schemas.domain import DomainRef
 from schemas.infer import Accuracy, Delta
-from schemas.messages import KEY_PREFIX, Phase, PlanPhase, Probability, Stamp, _Message
+from schemas.messages import (
+    KEY_PREFIX,
+    ErrorProbability,
+    Phase,
+    PlanPhase,
+    ShannonBits,
+    Stamp,
+    _Message,
+)
 
 RobotTopic = Literal["pose", "observation", "heartbeat", "plan", "status", "alive"]
 MissionTopic = Literal["belief", "plan", "sense", "status"]
@@ -233,12 +241,8 @@ class MissionInfo(Model):
     observed: list[str] = Field(
         description="landmarks sensed, in order (a noisy landmark may appear more than once)"
     )
-    shannon_entropy: Annotated[float, Field(ge=0)] = Field(
-        default=0.0, description="Shannon entropy of the belief, in bits"
-    )
-    error_probability: Probability = Field(
-        default=0.0, description="probability that the most likely context is not the true one"
-    )
+    shannon_entropy: ShannonBits = 0.0
+    error_probability: ErrorProbability = 0.0
     decided: bool = Field(
         default=False,
         description="stage 1's stop rule holds: H = 0, or under noise the most probable"

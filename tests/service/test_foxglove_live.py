@@ -12,7 +12,6 @@ import io
 import json
 import os
 import shutil
-import signal
 import ssl
 import struct
 import subprocess
@@ -32,7 +31,7 @@ from websockets.exceptions import InvalidMessage, InvalidStatus
 from planner.arena import to_arena
 from planner.builtin import resolve_domain
 from robot_agent.launch import Fleet, free_port
-from tests.service.helpers_service import OPERATOR, VIEWER, write_tokens
+from tests.service.helpers_service import OPERATOR, VIEWER, stop, write_tokens
 
 pytestmark = pytest.mark.timeout(240)
 ROOT = Path(__file__).resolve().parents[2]
@@ -339,9 +338,4 @@ def test_with_the_https_certificate_it_serves_wss(tmp_path: Path) -> None:
     try:
         asyncio.run(go())
     finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
+        stop(proc)
