@@ -57,7 +57,7 @@ from planner.anytime.neighbourhood import (
     by_random,
     by_random_walk,
 )
-from planner.anytime.prioritized import first_plan, optima, plan_in_order
+from planner.anytime.prioritized import Stalled, first_plan, optima, plan_in_order
 from planner.anytime.reservation import Reservation
 from planner.budget import Budget, BudgetExceeded
 from planner.costs import Number
@@ -84,6 +84,10 @@ class AnytimeConfig:
     #: and start LNS from whichever total is lower (0: off). An eighth: at 200 robots on
     #: random-32-32-10 it needed about 1.6 s of a 60 s budget; at 400 it fails in any share
     polish_share: float = 1 / 8
+    #: ... and give it up once more robots than this share of the team found no path: on a
+    #: dense team its repairs do not converge and the share is better spent on LNS
+    #: (random-32-32-10, 400 robots: 7.4 s of a 60 s budget went on a failed polish)
+    polish_failures: float = 1 / 8
     #: share of the remaining budget spent raising the bound by pairwise LCBS (0: off)
     pairwise_share: float = 0.1
     max_pairs: int | None = 256  #: conflicting pairs solved at most for the bound
@@ -250,13 +254,15 @@ def anytime(
         ]
         share = _share(budget, cfg.polish_share)
         try:
-            pp, pp_res, restarts = first_plan(env, starts, goals, priority, alone, rng, share)
+            pp, pp_res, restarts = first_plan(
+                env, starts, goals, priority, alone, rng, share, int(cfg.polish_failures * k)
+            )
             searches += k
             pp_total = sum(p.cost for p in pp.values())
             if pp_total < total:
                 cur, res, total = dict(pp), pp_res, pp_total
                 report(0, FirstPlan.PRIORITIZED.value, total)
-        except BudgetExceeded:
+        except (BudgetExceeded, Stalled):
             pass
         finally:
             budget.expansions += share.expansions

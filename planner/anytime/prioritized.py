@@ -38,6 +38,10 @@ from planner.lastar import LowLevelEnv, SinglePath, plan_single
 MAX_REPAIRS = 4
 
 
+class Stalled(Exception):
+    """:func:`first_plan` met more failed searches than its ``max_failures``."""
+
+
 def optima(
     env: LowLevelEnv, starts: Sequence[int], goals: Sequence[int], budget: Budget | None
 ) -> list[SinglePath | None]:
@@ -94,6 +98,7 @@ def first_plan(
     alone: Sequence[SinglePath],
     rng: random.Random,
     budget: Budget | None,
+    max_failures: int | None = None,
 ) -> tuple[dict[int, SinglePath], Reservation, int]:
     """A conflict-free joint plan by prioritised planning with local repairs and restarts.
 
@@ -105,7 +110,10 @@ def first_plan(
     :data:`MAX_REPAIRS` times means the repairs cycle: planning starts afresh with that
     robot first (every fifth restart a random order).
     Returns the paths, the reservation holding them and the number of failures. Runs until
-    it succeeds or ``budget`` raises :class:`planner.budget.BudgetExceeded`.
+    it succeeds or ``budget`` raises :class:`planner.budget.BudgetExceeded`, or, with
+    ``max_failures``, until more robots than that have found no path (:class:`Stalled`: on
+    a dense team the repairs then rarely converge; random-32-32-10, loaded machine: 200
+    robots succeeded after 3 failures, 300 after 24, 400 had 159 and no plan after 8 s).
     """
     k = len(starts)
     order = list(priority)
@@ -126,6 +134,8 @@ def first_plan(
                 res.add(a, p.cells)
                 continue
             failures += 1
+            if max_failures is not None and failures > max_failures:
+                raise Stalled(failures)
             fails[a] += 1
             if fails[a] > MAX_REPAIRS:
                 cycled = a

@@ -12,6 +12,15 @@ the robot about to plan, the :class:`planner.constraints.AgentConstraints` that 
 * the planned robot may park at its own goal only after the last fixed visit of it
   (``goal_vertex_last``), so nobody later runs into it.
 
+The compiled constraints are a *view*: their vertex, edge and range sets are the
+reservation's own count dicts (a key is present exactly while its count is positive), not
+copies. LA* only tests membership and iterates them (the compiled kernel reads a dict's
+keys), so they stand in for the frozensets of :class:`AgentConstraints`; a view is valid
+until the next :meth:`Reservation.add` or :meth:`Reservation.remove`, and every caller
+plans with it at once. Copying them per call cost more than the search itself on dense
+teams (random-32-32-10, 400 robots, LaCAM's plan fixed: 20 666 vertex and 14 487 edge
+entries; loaded machine, 50 replans: 4.7 ms each with frozenset copies, 1.8 ms with views).
+
 Guarantee: a path that satisfies the compiled constraints has no vertex, swap or
 stay-at-goal conflict with any fixed path (the validator's three conflict kinds).
 
@@ -20,11 +29,14 @@ stay-at-goal conflict with any fixed path (the validator's three conflict kinds)
 >>> c = r.constraints(goal=1)
 >>> sorted(c.vertex), c.ranges, c.goal_vertex_last, c.last_time
 ([0, 4, 8], {2: 2}, 1, 2)
+>>> r.remove(0); len(c.vertex), c.ranges  # a live view: it follows the reservation
+(0, {})
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import cast
 
 from planner.constraints import AgentConstraints
 
@@ -89,7 +101,11 @@ class Reservation:
         return self._last
 
     def constraints(self, goal: int) -> AgentConstraints:
-        """The constraints of a robot bound for ``goal`` against every fixed path."""
+        """The constraints of a robot bound for ``goal`` against every fixed path.
+
+        A view onto this reservation (module docstring): plan with it before the next
+        change. O(last time step), independent of the number of fixed robots.
+        """
         size, vertex = self.size, self.vertex
         last = self.last_time
         goal_last = -1
@@ -97,11 +113,12 @@ class Reservation:
             if t * size + goal in vertex:
                 goal_last = t
                 break
+        # the count dicts stand in for the frozensets (membership and iteration only)
         return AgentConstraints(
             size,
-            frozenset(vertex),
-            frozenset(self.edge),
-            dict(self.parked),
+            cast("frozenset[int]", vertex),
+            cast("frozenset[int]", self.edge),
+            self.parked,
             -1,
             last,
             goal_last,
