@@ -50,6 +50,7 @@ from planner.anytime.bound import pairwise_bound
 from planner.anytime.distance import DistanceTables
 from planner.anytime.lacam import Exhausted, lacam
 from planner.anytime.neighbourhood import (
+    SIZES,
     Adaptive,
     Kind,
     by_area,
@@ -79,6 +80,9 @@ class FirstPlan(str, Enum):
 @dataclass(frozen=True)
 class AnytimeConfig:
     neighbourhood: int = 8  #: robots released per LNS iteration (MAPF-LNS's default)
+    #: draw the size per iteration from :data:`.neighbourhood.SIZES` by ALNS weights
+    #: (rewarded per LA* expansion) instead of the fixed :attr:`neighbourhood`
+    adaptive_size: bool = False
     first: FirstPlan = FirstPlan.LACAM
     #: after a LaCAM plan, try prioritised planning in this share of the remaining budget
     #: and start LNS from whichever total is lower (0: off). An eighth: at 200 robots on
@@ -275,10 +279,11 @@ def anytime(
             lb_q = pb.bound
             lower = cm.to_units(lb_q)
             report(0, "bound", total)
-    adaptive = Adaptive(rng, cfg.gamma)
+    adaptive: Adaptive[Kind] = Adaptive(rng, cfg.gamma)
+    arms = sorted({min(n, k) for n in SIZES}) if cfg.adaptive_size else [min(cfg.neighbourhood, k)]
+    sizes: Adaptive[int] = Adaptive(rng, cfg.gamma, arms=arms)
     tabu: set[int] = set()
     lead_unit = 1 << (pk.bits * (pk.width - 1))  # one unit of the leading tier, packed
-    size = min(cfg.neighbourhood, k)
     it = accepted = 0
     reason = StopReason.SOLVED
     try:
@@ -286,6 +291,7 @@ def anytime(
             it += 1
             budget.check()
             kind = adaptive.choose()
+            size = sizes.choose() if len(arms) > 1 else arms[0]
             cells = [cur[a].cells for a in range(k)]
             delays = [(cur[a].cost - best_single[a]) // lead_unit for a in range(k)]
             if kind is Kind.COST:
@@ -327,6 +333,8 @@ def anytime(
                 for a in hood:
                     res.add(a, cur[a].cells)
             adaptive.update(kind, gain / lead_unit / len(hood))
+            if len(arms) > 1:  # improvement per thousand expansions of this iteration
+                sizes.update(size, 1000 * gain / lead_unit / max(step.expansions, 1))
             if gain:
                 report(it, kind.value, total)
     except BudgetExceeded as stop:

@@ -14,7 +14,11 @@ every other robot stays fixed. Kinds (:class:`Kind`):
 :class:`Adaptive` keeps one weight per kind and draws a kind by roulette; after each
 iteration ``w <- (1 - gamma) w + gamma r`` with ``r`` the improvement in units of the
 leading objective per released robot (as MAPF-LNS, but on the leading tier of the packed
-cost; a floor keeps every kind alive).
+cost; a floor keeps every kind alive). The same roulette, over :data:`SIZES`, picks how
+many robots to release (adaptive neighbourhood sizes in the manner of BALANCE, Phan et al.
+AAAI 2024, with ALNS weights in place of its bandits), rewarded by the improvement per
+thousand LA* expansions spent: large neighbourhoods escape where small ones stall, small
+ones are cheap where many robots are nearly optimal already.
 
 >>> a = Adaptive(random.Random(0))
 >>> a.update(Kind.COST, 4.0); a.weights[Kind.COST] > a.weights[Kind.AREA]
@@ -24,8 +28,9 @@ True
 from __future__ import annotations
 
 import random
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from enum import Enum
+from typing import Generic, TypeVar
 
 from planner.grid import Grid
 
@@ -37,18 +42,31 @@ class Kind(str, Enum):
     RANDOM = "random"
 
 
-class Adaptive:
-    """ALNS roulette over :class:`Kind` (mutable, private to one solve)."""
+#: the neighbourhood sizes the size roulette draws from (capped at the team size)
+SIZES = (4, 8, 16, 32)
 
-    def __init__(self, rng: random.Random, gamma: float = 0.1, floor: float = 0.01) -> None:
+A = TypeVar("A")
+
+
+class Adaptive(Generic[A]):
+    """ALNS roulette over arms, :class:`Kind` by default (mutable, private to one solve)."""
+
+    def __init__(
+        self,
+        rng: random.Random,
+        gamma: float = 0.1,
+        floor: float = 0.01,
+        arms: Iterable[A] | None = None,
+    ) -> None:
         self.rng, self.gamma, self.floor = rng, gamma, floor
-        self.weights: dict[Kind, float] = {k: 1.0 for k in Kind}
+        arms_ = list(arms) if arms is not None else list(Kind)
+        self.weights: dict[A, float] = {k: 1.0 for k in arms_}  # type: ignore[misc]
 
-    def choose(self) -> Kind:
+    def choose(self) -> A:
         kinds = list(self.weights)
         return self.rng.choices(kinds, weights=[self.weights[k] for k in kinds])[0]
 
-    def update(self, kind: Kind, reward: float) -> None:
+    def update(self, kind: A, reward: float) -> None:
         w = (1 - self.gamma) * self.weights[kind] + self.gamma * reward
         self.weights[kind] = max(w, self.floor)
 
