@@ -8,7 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner import CostModel, Grid
+from planner import CostModel, Grid, MapfProblem, validate_plan
+from planner.anytime import AnytimeConfig, anytime
+from planner.anytime.neighbourhood import with_goal_crossers
 from planner.anytime.prioritized import Stalled, first_plan
 from planner.anytime.reservation import Reservation
 from planner.budget import Budget, BudgetExceeded
@@ -78,3 +80,31 @@ def test_first_plan_gives_up_past_max_failures_and_else_runs_to_its_budget():
         first_plan(env, starts, goals, (0, 1), solo, random.Random(0), None, max_failures=0)
     with pytest.raises(BudgetExceeded):
         first_plan(env, starts, goals, (0, 1), solo, random.Random(0), Budget(None, 5_000))
+
+
+def test_goal_crossers_are_the_late_visitors_of_a_released_goal_within_the_limit():
+    size = 10
+    # robot 0 (goal 5, solo arrival 3) is crossed on its goal by 1 at t=1 (early: before
+    # it could be there), by 2 at t=4 and by 3 at t=6; robot 4 never visits it
+    who = {1 * size + 5: 1, 4 * size + 5: 2, 6 * size + 5: 3, 2 * size + 7: 4}
+    goals, after = [5, 0, 0, 0, 0], [3, 0, 0, 0, 0]
+    assert with_goal_crossers({0}, goals, after, who, size, 6, 9) == {0, 2, 3}
+    assert with_goal_crossers({0}, goals, after, who, size, 6, 2) == {0, 3}  # latest first
+    assert with_goal_crossers({0, 4}, goals, after, who, size, 6, 2) == {0, 4}
+
+
+@pytest.mark.parametrize("crossers", [False, True])
+def test_lns_with_and_without_goal_crossers_keeps_valid_plans(crossers):
+    """The neighbourhood only chooses whom to replan: plans stay valid either way."""
+    grid = Grid.from_strings(["......", ".@..@.", "......", "..@...", "......"])
+    rng = random.Random(3)
+    free = [c for c in range(grid.size) if grid.neighbors[c]]
+    cells = rng.sample(free, 12)
+    starts = tuple(grid.xy(c) for c in cells[:6])
+    goals = tuple(grid.xy(c) for c in cells[6:])
+    problem = MapfProblem(grid, CostModel.unit(grid), starts, goals)
+    cfg = AnytimeConfig(goal_crossers=crossers, neighbourhood=3)
+    res = anytime(problem, max_expansions=40_000, config=cfg).result
+    assert res.paths and validate_plan(problem, res.paths, res.costs) == []
+    assert res.total is not None and res.lower_bound is not None
+    assert res.total[0] >= res.lower_bound[0]

@@ -57,6 +57,7 @@ from planner.anytime.neighbourhood import (
     by_cost,
     by_random,
     by_random_walk,
+    with_goal_crossers,
 )
 from planner.anytime.prioritized import Stalled, first_plan, optima, plan_in_order
 from planner.anytime.reservation import Reservation
@@ -83,6 +84,9 @@ class AnytimeConfig:
     #: draw the size per iteration from :data:`.neighbourhood.SIZES` by ALNS weights
     #: (rewarded per LA* expansion) instead of the fixed :attr:`neighbourhood`
     adaptive_size: bool = False
+    #: add to each neighbourhood the robots that cross a released robot's goal after its
+    #: solo arrival (:func:`.neighbourhood.with_goal_crossers`), up to twice its size
+    goal_crossers: bool = True
     first: FirstPlan = FirstPlan.LACAM
     #: after a LaCAM plan, try prioritised planning in this share of the remaining budget
     #: and start LNS from whichever total is lower (0: off). An eighth: at 200 robots on
@@ -286,6 +290,13 @@ def anytime(
     lead_unit = 1 << (pk.bits * (pk.width - 1))  # one unit of the leading tier, packed
     it = accepted = 0
     reason = StopReason.SOLVED
+    size_v = problem.grid.size
+    who: dict[int, int] = {}  # t * size + v -> the robot there in ``cur``
+    after: list[int] = []  # solo arrival times
+    if cfg.goal_crossers:
+        after = [len(tables.descend(starts[a], goals[a])) - 1 for a in range(k)]
+        for a in range(k):
+            who.update((t * size_v + v, a) for t, v in enumerate(cur[a].cells))
     try:
         while pk.unpack(total) != lb_q:
             it += 1
@@ -302,6 +313,9 @@ def anytime(
                 hood = by_area(problem.grid, cells, size, rng)
             else:
                 hood = by_random(k, size, rng)
+            if cfg.goal_crossers:
+                last = max(len(cur[a].cells) for a in range(k)) - 1
+                hood = with_goal_crossers(hood, goals, after, who, size_v, last, 2 * size)
             old = sum(cur[a].cost for a in hood)
             for a in hood:
                 res.remove(a)
@@ -324,6 +338,12 @@ def anytime(
             gain = 0
             if failed is None and sum(p.cost for p in new.values()) < old:
                 gain = old - sum(p.cost for p in new.values())
+                if cfg.goal_crossers:
+                    for a in new:
+                        for t, v in enumerate(cur[a].cells):
+                            del who[t * size_v + v]
+                    for a, p in new.items():
+                        who.update((t * size_v + v, a) for t, v in enumerate(p.cells))
                 cur.update(new)
                 total -= gain
                 accepted += 1

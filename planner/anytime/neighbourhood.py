@@ -148,5 +148,38 @@ def by_area(grid: Grid, paths: Sequence[Sequence[int]], size: int, rng: random.R
     return out
 
 
+def with_goal_crossers(
+    hood: set[int],
+    goals: Sequence[int],
+    after: Sequence[int],
+    who: dict[int, int],
+    size: int,
+    last: int,
+    limit: int,
+) -> set[int]:
+    """``hood`` plus the robots that cross a released robot's goal late, up to ``limit``.
+
+    ``who`` maps ``t * size + v`` to the robot at ``v`` at time ``t`` in the current plan,
+    ``after[a]`` is robot ``a``'s solo arrival time and ``last`` the plan's last time step.
+    A fixed robot on ``a``'s goal at ``t >= after[a]`` forbids ``a`` to park before
+    ``t + 1``: LA* then expands all of space-time up to ``t`` (its static heuristic does
+    not see the wait), and ``a`` cannot gain unless that robot moves too. Typically PIBT's
+    push-offs: the robot that pushed ``a`` off its goal passes it again.
+
+    >>> sorted(with_goal_crossers({0}, [5, 6], [1, 1], {0 * 9 + 5: 0, 2 * 9 + 5: 1}, 9, 3, 4))
+    [0, 1]
+    """
+    out = set(hood)
+    for a in sorted(hood):
+        g = goals[a]
+        for t in range(last, after[a] - 1, -1):
+            if len(out) >= limit:
+                return out
+            b = who.get(t * size + g)
+            if b is not None:
+                out.add(b)
+    return out
+
+
 def by_random(k: int, size: int, rng: random.Random) -> set[int]:
     return set(rng.sample(range(k), min(size, k)))
