@@ -84,8 +84,11 @@ class AnytimeConfig:
     #: draw the size per iteration from :data:`.neighbourhood.SIZES` by ALNS weights
     #: (rewarded per LA* expansion) instead of the fixed :attr:`neighbourhood`
     adaptive_size: bool = False
-    #: add to each neighbourhood the robots that cross a released robot's goal after its
-    #: solo arrival (:func:`.neighbourhood.with_goal_crossers`), up to twice its size
+    #: add to a neighbourhood the robots that cross a released robot's goal after its
+    #: solo arrival (:func:`.neighbourhood.with_goal_crossers`), up to twice its size, when
+    #: an ALNS roulette over {with, without} (rewarded like the kinds) says so; False: never.
+    #: One run each, loaded machine, 60 s: warehouse/300/3 17.0 % -> 8.3 % always on, but
+    #: random-32-32-10/400 77 % -> 107 % always on (dense: bigger neighbourhoods fail)
     goal_crossers: bool = True
     first: FirstPlan = FirstPlan.LACAM
     #: after a LaCAM plan, try prioritised planning in this share of the remaining budget
@@ -286,6 +289,7 @@ def anytime(
     adaptive: Adaptive[Kind] = Adaptive(rng, cfg.gamma)
     arms = sorted({min(n, k) for n in SIZES}) if cfg.adaptive_size else [min(cfg.neighbourhood, k)]
     sizes: Adaptive[int] = Adaptive(rng, cfg.gamma, arms=arms)
+    crossing: Adaptive[bool] = Adaptive(rng, cfg.gamma, arms=(False, True))
     tabu: set[int] = set()
     lead_unit = 1 << (pk.bits * (pk.width - 1))  # one unit of the leading tier, packed
     it = accepted = 0
@@ -313,7 +317,8 @@ def anytime(
                 hood = by_area(problem.grid, cells, size, rng)
             else:
                 hood = by_random(k, size, rng)
-            if cfg.goal_crossers:
+            cross = cfg.goal_crossers and crossing.choose()
+            if cross:
                 last = max(len(cur[a].cells) for a in range(k)) - 1
                 hood = with_goal_crossers(hood, goals, after, who, size_v, last, 2 * size)
             old = sum(cur[a].cost for a in hood)
@@ -353,6 +358,8 @@ def anytime(
                 for a in hood:
                     res.add(a, cur[a].cells)
             adaptive.update(kind, gain / lead_unit / len(hood))
+            if cfg.goal_crossers:
+                crossing.update(cross, gain / lead_unit / len(hood))
             if len(arms) > 1:  # improvement per thousand expansions of this iteration
                 sizes.update(size, 1000 * gain / lead_unit / max(step.expansions, 1))
             if gain:
