@@ -25,7 +25,9 @@ sum-of-costs):
    ``pairwise_share`` of what is left; it stays certified.
 3. Repeat until the budget ends or the plan's total equals ``LB`` (then it is proved
    lexicographically optimal: status ``optimal``): destroy a neighbourhood
-   (:mod:`.neighbourhood`, kind chosen by ALNS weights), replan its robots in a random order
+   (:mod:`.neighbourhood`, kind chosen by ALNS weights; by another roulette, joined by the
+   robots that cross its robots' goals late, :func:`.neighbourhood.with_goal_crossers`;
+   optionally of an adaptive size), replan its robots in a random order
    by *prioritised planning* with the others fixed as moving obstacles, and keep the new
    paths only if the packed total strictly decreases (a lexicographic improvement). An
    iteration that spends more than ``iteration_expansions`` LA* expansions per free cell

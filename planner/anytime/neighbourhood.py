@@ -11,6 +11,9 @@ every other robot stays fixed. Kinds (:class:`Kind`):
   grown around a random intersection cell (degree >= 3);
 * ``RANDOM``: robots drawn uniformly (MAPF-LNS's baseline heuristic).
 
+Any of them may be extended by :func:`with_goal_crossers` (the robots that stand on a
+released robot's goal after its solo arrival), which lets LNS undo PIBT's push-offs.
+
 :class:`Adaptive` keeps one weight per kind and draws a kind by roulette; after each
 iteration ``w <- (1 - gamma) w + gamma r`` with ``r`` the improvement in units of the
 leading objective per released robot (as MAPF-LNS, but on the leading tier of the packed
