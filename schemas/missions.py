@@ -30,7 +30,15 @@ from schemas.common import (
 )
 from schemas.domain import DomainRef
 from schemas.infer import Accuracy, Delta
-from schemas.messages import KEY_PREFIX, Phase, PlanPhase, Probability, Stamp, _Message
+from schemas.messages import (
+    KEY_PREFIX,
+    ErrorProbability,
+    Phase,
+    PlanPhase,
+    ShannonBits,
+    Stamp,
+    _Message,
+)
 
 RobotTopic = Literal["pose", "observation", "heartbeat", "plan", "status", "alive"]
 MissionTopic = Literal["belief", "plan", "sense", "status"]
@@ -156,6 +164,14 @@ class MissionRequest(Model):
         " (ids r0..r<n-1>)",
     )
     stage1: Stage1 = Field(default=Stage1.CIMOP, description="the stage-1 algorithm")
+    stage2: str = Field(
+        default="lcbs",
+        max_length=16,
+        description="the stage-2 planner, a registry name that takes an order (lcbs, cbs,"
+        " scalarized, mocbs, anytime; GET /algorithms). 'anytime' emits 'progress' events"
+        " (best total, lower bound, gap per objective, elapsed) while it runs, and its plan"
+        " event reports the final total, bound and gap",
+    )
     algorithm: Stage1 | None = Field(
         default=None,
         description="deprecated (one version): the old name of stage1",
@@ -206,6 +222,7 @@ class MissionInfo(Model):
     id: Name
     domain: Name
     stage1: str
+    stage2: str = Field(default="lcbs", description="the stage-2 planner")
     algorithm: str = Field(
         description="deprecated (one version): the same as stage1",
         json_schema_extra={"deprecated": True},
@@ -224,12 +241,8 @@ class MissionInfo(Model):
     observed: list[str] = Field(
         description="landmarks sensed, in order (a noisy landmark may appear more than once)"
     )
-    shannon_entropy: Annotated[float, Field(ge=0)] = Field(
-        default=0.0, description="Shannon entropy of the belief, in bits"
-    )
-    error_probability: Probability = Field(
-        default=0.0, description="probability that the most likely context is not the true one"
-    )
+    shannon_entropy: ShannonBits = 0.0
+    error_probability: ErrorProbability = 0.0
     decided: bool = Field(
         default=False,
         description="stage 1's stop rule holds: H = 0, or under noise the most probable"
