@@ -12,7 +12,7 @@
 FROM python:3.11-slim AS builder
 ENV PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1
-# gcc builds the compiled LA* kernel (planner/_kernel/, declared in setup.py) into the wheel;
+# gcc builds the compiled kernels (planner/_kernel/: LA*, counts, conflict scans; setup.py) into the wheel;
 # the runtime stage has no compiler and needs none
 # hadolint ignore=DL3008
 RUN apt-get update \
