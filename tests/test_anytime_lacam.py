@@ -13,7 +13,7 @@ from planner import CostModel, Grid, MapfProblem, Objective, Status, validate_pl
 from planner.anytime import AnytimeConfig, anytime
 from planner.anytime.distance import DistanceTables
 from planner.anytime.lacam import Exhausted, lacam
-from planner.anytime.lns import FirstPlan
+from planner.anytime.config import FirstPlan
 from planner.lastar import LowLevelEnv
 from planner.validate import Violation
 from tests.instances import small_instances

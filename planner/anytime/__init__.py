@@ -18,6 +18,7 @@ when the plan's total meets the bound, else ``feasible`` with the best plan and 
 ('optimal', (6,), (6,))
 """
 
-from planner.anytime.lns import DEFAULT_SECONDS, AnytimeConfig, AnytimeSolve, Progress, anytime
+from planner.anytime.config import DEFAULT_SECONDS, AnytimeConfig, AnytimeSolve, Progress
+from planner.anytime.lns import anytime
 
 __all__ = ["DEFAULT_SECONDS", "AnytimeConfig", "AnytimeSolve", "Progress", "anytime"]

@@ -45,10 +45,15 @@ from __future__ import annotations
 
 import random
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from enum import Enum
 
 from planner.anytime.bound import pairwise_bound
+from planner.anytime.config import (
+    DEFAULT_SECONDS,
+    AnytimeConfig,
+    AnytimeSolve,
+    FirstPlan,
+    Progress,
+)
 from planner.anytime.distance import DistanceTables
 from planner.anytime.lacam import Exhausted, lacam
 from planner.anytime.neighbourhood import (
@@ -68,77 +73,6 @@ from planner.costs import Number
 from planner.lastar import LowLevelEnv, SinglePath
 from planner.problem import MapfProblem
 from planner.result import PlanResult, SearchStats, Status, StopReason
-
-#: the deadline when neither a time limit nor an expansion cap is given (the loop is anytime)
-DEFAULT_SECONDS = 10.0
-
-
-class FirstPlan(str, Enum):
-    """How the first plan is found."""
-
-    LACAM = "lacam"  #: LaCAM + PIBT under the order, prioritised planning if it fails
-    PRIORITIZED = "prioritized"  #: prioritised planning with LA* only
-
-
-@dataclass(frozen=True)
-class AnytimeConfig:
-    neighbourhood: int = 8  #: robots released per LNS iteration (MAPF-LNS's default)
-    #: draw the size per iteration from :data:`.neighbourhood.SIZES` by ALNS weights
-    #: (rewarded per LA* expansion) instead of the fixed :attr:`neighbourhood`
-    adaptive_size: bool = False
-    #: add to a neighbourhood the robots that cross a released robot's goal after its
-    #: solo arrival (:func:`.neighbourhood.with_goal_crossers`), up to twice its size, when
-    #: an ALNS roulette over {with, without} (rewarded like the kinds) says so; False: never.
-    #: One run each, loaded machine, 60 s: warehouse/300/3 17.0 % -> 8.3 % always on, but
-    #: random-32-32-10/400 77 % -> 107 % always on (dense: bigger neighbourhoods fail)
-    goal_crossers: bool = True
-    first: FirstPlan = FirstPlan.LACAM
-    #: after a LaCAM plan, try prioritised planning in this share of the remaining budget
-    #: and start LNS from whichever total is lower (0: off). An eighth: at 200 robots on
-    #: random-32-32-10 it needed about 1.6 s of a 60 s budget; at 400 it fails in any share
-    polish_share: float = 1 / 8
-    #: ... and give it up once more robots than this share of the team found no path: on a
-    #: dense team its repairs do not converge and the share is better spent on LNS
-    #: (random-32-32-10, 400 robots: 7.4 s of a 60 s budget went on a failed polish)
-    polish_failures: float = 1 / 8
-    #: share of the remaining budget spent raising the bound by pairwise LCBS (0: off)
-    pairwise_share: float = 0.1
-    max_pairs: int | None = 256  #: conflicting pairs solved at most for the bound
-    #: LA* expansions one LNS iteration may spend before it is given up, per free cell of
-    #: the map (at least 100 000; ``None``: any). A fixed 100 000 gave up every iteration on
-    #: warehouse-20-40-10-2-2 (38 756 free cells, 300 robots: no improvement in 60 s)
-    iteration_expansions: int | None = 100
-    seed: int = 0  #: seeds priority restarts, neighbourhoods and replanning orders
-    gamma: float = 0.1  #: ALNS reaction factor
-    #: first-plan priorities: smallest packed optimum first (see :mod:`.prioritized`);
-    #: False: largest first
-    shortest_first: bool = True
-
-
-@dataclass(frozen=True)
-class Progress:
-    """One point of the anytime curve (objective order, layer units)."""
-
-    seconds: float
-    iteration: int
-    total: tuple[Number, ...]
-    lower_bound: tuple[Number, ...]
-    gap: tuple[Number, ...]
-    kind: str  #: ``first`` for the first plan, else the neighbourhood kind that improved
-
-
-@dataclass(frozen=True)
-class AnytimeSolve:
-    """The result and how the anytime search got there."""
-
-    result: PlanResult
-    trace: tuple[Progress, ...] = ()
-    first_plan_seconds: float | None = None
-    iterations: int = 0
-    accepted: int = 0
-    restarts: int = 0  #: repairs of the first plan (robots that found no path)
-    weights: dict[str, float] = field(default_factory=dict)
-    first_plan: str = ""  #: which planner found the first plan (``lacam``, ``prioritized``)
 
 
 def anytime(
