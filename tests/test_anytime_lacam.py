@@ -11,9 +11,9 @@ from hypothesis import strategies as st
 
 from planner import CostModel, Grid, MapfProblem, Objective, Status, validate_plan
 from planner.anytime import AnytimeConfig, anytime
+from planner.anytime.config import FirstPlan
 from planner.anytime.distance import DistanceTables
 from planner.anytime.lacam import Exhausted, lacam
-from planner.anytime.config import FirstPlan
 from planner.lastar import LowLevelEnv
 from planner.validate import Violation
 from tests.instances import small_instances
