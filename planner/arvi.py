@@ -59,7 +59,9 @@ information state ``I_t``):
   to their cells at the first step where it observes something new (else at ``T``).
   **Changed:** when no robot would move (every informative slot is farther than ``T``)
   the round is planned again with ``2T``, up to :attr:`ArviConfig.max_horizon`; the
-  paper fixes ``T``.
+  paper fixes ``T``. Noisy landmarks: a plan whose first observation needs nobody to move
+  is a re-read of the landmark the team stands on, held and read again
+  (:func:`planner.stage1_info.hold_to_reread`) instead of "no targets" at every horizon.
 * Budget (:attr:`ArviConfig.seconds`, :attr:`ArviConfig.max_expansions`, per round): a
   pass stopped by it returns what it has (robots not yet planned hold) if no earlier pass
   finished. :attr:`ArviPolicy.log` records, per round, why it stopped
@@ -96,6 +98,7 @@ from planner.stage1_info import (
     PlanStats,
     cells_of,
     first_gain,
+    hold_to_reread,
     joint_value,
     moves,
     to_targets,
@@ -375,6 +378,8 @@ class ArviPolicy:
                 tg = to_targets(self.domain.grid, joint, cfg.horizon, ())
             else:
                 tg = to_targets(self.domain.grid, joint, gain[0], gain[1])
+                if tg is None:  # noisy: the plan reads where the team stands, read again
+                    tg = hold_to_reread(self.domain, state.belief, joint, gain[1])
             if tg is not None or cfg.horizon >= cfg.max_horizon:
                 return tg
             cfg = replace(cfg, horizon=min(2 * cfg.horizon, cfg.max_horizon))

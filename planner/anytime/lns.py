@@ -25,7 +25,9 @@ sum-of-costs):
    ``pairwise_share`` of what is left; it stays certified.
 3. Repeat until the budget ends or the plan's total equals ``LB`` (then it is proved
    lexicographically optimal: status ``optimal``): destroy a neighbourhood
-   (:mod:`.neighbourhood`, kind chosen by ALNS weights), replan its robots in a random order
+   (:mod:`.neighbourhood`, kind chosen by ALNS weights; by another roulette, joined by the
+   robots that cross its robots' goals late, :func:`.neighbourhood.with_goal_crossers`;
+   optionally of an adaptive size), replan its robots in a random order
    by *prioritised planning* with the others fixed as moving obstacles, and keep the new
    paths only if the packed total strictly decreases (a lexicographic improvement). An
    iteration that spends more than ``iteration_expansions`` LA* expansions per free cell
@@ -43,85 +45,34 @@ from __future__ import annotations
 
 import random
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from enum import Enum
 
 from planner.anytime.bound import pairwise_bound
+from planner.anytime.config import (
+    DEFAULT_SECONDS,
+    AnytimeConfig,
+    AnytimeSolve,
+    FirstPlan,
+    Progress,
+)
 from planner.anytime.distance import DistanceTables
 from planner.anytime.lacam import Exhausted, lacam
 from planner.anytime.neighbourhood import (
+    SIZES,
     Adaptive,
     Kind,
     by_area,
     by_cost,
     by_random,
     by_random_walk,
+    with_goal_crossers,
 )
-from planner.anytime.prioritized import first_plan, optima, plan_in_order
+from planner.anytime.prioritized import Stalled, first_plan, optima, plan_in_order
 from planner.anytime.reservation import Reservation
 from planner.budget import Budget, BudgetExceeded
 from planner.costs import Number
 from planner.lastar import LowLevelEnv, SinglePath
 from planner.problem import MapfProblem
 from planner.result import PlanResult, SearchStats, Status, StopReason
-
-#: the deadline when neither a time limit nor an expansion cap is given (the loop is anytime)
-DEFAULT_SECONDS = 10.0
-
-
-class FirstPlan(str, Enum):
-    """How the first plan is found."""
-
-    LACAM = "lacam"  #: LaCAM + PIBT under the order, prioritised planning if it fails
-    PRIORITIZED = "prioritized"  #: prioritised planning with LA* only
-
-
-@dataclass(frozen=True)
-class AnytimeConfig:
-    neighbourhood: int = 8  #: robots released per LNS iteration (MAPF-LNS's default)
-    first: FirstPlan = FirstPlan.LACAM
-    #: after a LaCAM plan, try prioritised planning in this share of the remaining budget
-    #: and start LNS from whichever total is lower (0: off). An eighth: at 200 robots on
-    #: random-32-32-10 it needed about 1.6 s of a 60 s budget; at 400 it fails in any share
-    polish_share: float = 1 / 8
-    #: share of the remaining budget spent raising the bound by pairwise LCBS (0: off)
-    pairwise_share: float = 0.1
-    max_pairs: int | None = 256  #: conflicting pairs solved at most for the bound
-    #: LA* expansions one LNS iteration may spend before it is given up, per free cell of
-    #: the map (at least 100 000; ``None``: any). A fixed 100 000 gave up every iteration on
-    #: warehouse-20-40-10-2-2 (38 756 free cells, 300 robots: no improvement in 60 s)
-    iteration_expansions: int | None = 100
-    seed: int = 0  #: seeds priority restarts, neighbourhoods and replanning orders
-    gamma: float = 0.1  #: ALNS reaction factor
-    #: first-plan priorities: smallest packed optimum first (see :mod:`.prioritized`);
-    #: False: largest first
-    shortest_first: bool = True
-
-
-@dataclass(frozen=True)
-class Progress:
-    """One point of the anytime curve (objective order, layer units)."""
-
-    seconds: float
-    iteration: int
-    total: tuple[Number, ...]
-    lower_bound: tuple[Number, ...]
-    gap: tuple[Number, ...]
-    kind: str  #: ``first`` for the first plan, else the neighbourhood kind that improved
-
-
-@dataclass(frozen=True)
-class AnytimeSolve:
-    """The result and how the anytime search got there."""
-
-    result: PlanResult
-    trace: tuple[Progress, ...] = ()
-    first_plan_seconds: float | None = None
-    iterations: int = 0
-    accepted: int = 0
-    restarts: int = 0  #: repairs of the first plan (robots that found no path)
-    weights: dict[str, float] = field(default_factory=dict)
-    first_plan: str = ""  #: which planner found the first plan (``lacam``, ``prioritized``)
 
 
 def anytime(
@@ -250,13 +201,15 @@ def anytime(
         ]
         share = _share(budget, cfg.polish_share)
         try:
-            pp, pp_res, restarts = first_plan(env, starts, goals, priority, alone, rng, share)
+            pp, pp_res, restarts = first_plan(
+                env, starts, goals, priority, alone, rng, share, int(cfg.polish_failures * k)
+            )
             searches += k
             pp_total = sum(p.cost for p in pp.values())
             if pp_total < total:
                 cur, res, total = dict(pp), pp_res, pp_total
                 report(0, FirstPlan.PRIORITIZED.value, total)
-        except BudgetExceeded:
+        except (BudgetExceeded, Stalled):
             pass
         finally:
             budget.expansions += share.expansions
@@ -269,17 +222,27 @@ def anytime(
             lb_q = pb.bound
             lower = cm.to_units(lb_q)
             report(0, "bound", total)
-    adaptive = Adaptive(rng, cfg.gamma)
+    adaptive: Adaptive[Kind] = Adaptive(rng, cfg.gamma)
+    arms = sorted({min(n, k) for n in SIZES}) if cfg.adaptive_size else [min(cfg.neighbourhood, k)]
+    sizes: Adaptive[int] = Adaptive(rng, cfg.gamma, arms=arms)
+    crossing: Adaptive[bool] = Adaptive(rng, cfg.gamma, arms=(False, True))
     tabu: set[int] = set()
     lead_unit = 1 << (pk.bits * (pk.width - 1))  # one unit of the leading tier, packed
-    size = min(cfg.neighbourhood, k)
     it = accepted = 0
     reason = StopReason.SOLVED
+    size_v = problem.grid.size
+    who: dict[int, int] = {}  # t * size + v -> the robot there in ``cur``
+    after: list[int] = []  # solo arrival times
+    if cfg.goal_crossers:
+        after = [len(tables.descend(starts[a], goals[a])) - 1 for a in range(k)]
+        for a in range(k):
+            who.update((t * size_v + v, a) for t, v in enumerate(cur[a].cells))
     try:
         while pk.unpack(total) != lb_q:
             it += 1
             budget.check()
             kind = adaptive.choose()
+            size = sizes.choose() if len(arms) > 1 else arms[0]
             cells = [cur[a].cells for a in range(k)]
             delays = [(cur[a].cost - best_single[a]) // lead_unit for a in range(k)]
             if kind is Kind.COST:
@@ -290,6 +253,10 @@ def anytime(
                 hood = by_area(problem.grid, cells, size, rng)
             else:
                 hood = by_random(k, size, rng)
+            cross = cfg.goal_crossers and crossing.choose()
+            if cross:
+                last = max(len(cur[a].cells) for a in range(k)) - 1
+                hood = with_goal_crossers(hood, goals, after, who, size_v, last, 2 * size)
             old = sum(cur[a].cost for a in hood)
             for a in hood:
                 res.remove(a)
@@ -312,6 +279,12 @@ def anytime(
             gain = 0
             if failed is None and sum(p.cost for p in new.values()) < old:
                 gain = old - sum(p.cost for p in new.values())
+                if cfg.goal_crossers:
+                    for a in new:
+                        for t, v in enumerate(cur[a].cells):
+                            del who[t * size_v + v]
+                    for a, p in new.items():
+                        who.update((t * size_v + v, a) for t, v in enumerate(p.cells))
                 cur.update(new)
                 total -= gain
                 accepted += 1
@@ -321,6 +294,10 @@ def anytime(
                 for a in hood:
                     res.add(a, cur[a].cells)
             adaptive.update(kind, gain / lead_unit / len(hood))
+            if cfg.goal_crossers:
+                crossing.update(cross, gain / lead_unit / len(hood))
+            if len(arms) > 1:  # improvement per thousand expansions of this iteration
+                sizes.update(size, 1000 * gain / lead_unit / max(step.expansions, 1))
             if gain:
                 report(it, kind.value, total)
     except BudgetExceeded as stop:
