@@ -25,6 +25,7 @@
     "robot_readmitted", "sense_skipped", "undetermined", "resumed", "pose",
     "speculation", "speculation_used", "speculation_dropped", "fault", "plan_refused",
     "decided", // noisy missions (issue 15): the most probable context reached 1 - delta
+    "progress", // anytime stage 2 (issue 16): best total, lower bound and gap so far
   ];
   const REPLAY_STEPS_PER_SECOND = 5;
   const LIST_REFRESH_MS = 4000;
@@ -408,6 +409,9 @@
         logLine(step, `decided on ${d.context}${p != null ? ` (error probability ${Number(p).toFixed(3)})` : ""}`);
         break;
       }
+      case "progress":
+        logLine(step, progressText(d));
+        break;
       case "undetermined":
         M.undetermined = true;
         M.inferred = d.context;
@@ -517,6 +521,7 @@
     else if (ev.type === "belief") logLine(step, `belief H = ${d.entropy} (${shannonBits(d.belief).toFixed(2)} bits)`);
     else if (ev.type === "collapsed") logLine(step, `collapsed on ${d.context}`);
     else if (ev.type === "decided") logLine(step, `decided on ${d.context}`);
+    else if (ev.type === "progress") logLine(step, progressText(d));
     else if (ev.type === "robot_lost") logLine(step, `${d.robot} lost: ${d.reason}`);
     else if (ev.type === "plan") logLine(step, `plan ${d.plan_id} (${d.phase})`);
   }
@@ -824,6 +829,15 @@
   }
 
   /** The hover text of a cell: coordinates, costs, landmarks, robots there. */
+  // one anytime point: "stage 2 anytime: total 40/3, bound 38/3, gap time=2, coral=0 at 1.2 s"
+  function progressText(d) {
+    const names = d.objectives || [];
+    const gap = (d.gap || []).map((g, i) => `${names[i] ?? i}=${g}`).join(", ");
+    const vec = (v) => (v || []).join("/");
+    return `stage 2 ${d.stage2}${d.speculative ? " (speculative)" : ""}: total ${vec(d.total)},`
+      + ` bound ${vec(d.lower_bound)}, gap ${gap} at ${Number(d.seconds).toFixed(1)} s`;
+  }
+
   function describeCell(x, y) {
     const dom = M.dom;
     if (x < 0 || y < 0 || x >= dom.width || y >= dom.height) return "";
