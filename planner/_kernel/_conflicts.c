@@ -60,6 +60,23 @@ static inline ll cell(const Path *p, Py_ssize_t t, int *err) {
     return x;
 }
 
+/* Open item ``o`` of a paths sequence as ``p`` (a borrowed view of its cells); ``fn`` names
+ * the caller in the error. 0, or -1 with the error set; ``p->seq`` is owned either way
+ * once set (the caller's cleanup releases it). */
+static int open_path(Path *p, PyObject *o, const char *fn) {
+    char msg[64];
+    snprintf(msg, sizeof msg, "%s: a path must be a sequence of cells", fn);
+    p->seq = PySequence_Fast(o, msg);
+    if (!p->seq) return -1;
+    p->items = PySequence_Fast_ITEMS(p->seq);
+    p->n = PySequence_Fast_GET_SIZE(p->seq);
+    if (p->n == 0) {
+        PyErr_Format(PyExc_ValueError, "%s: empty path", fn);
+        return -1;
+    }
+    return 0;
+}
+
 static int emit(PyObject *out, int kind, ll a, ll b, ll t, ll v, ll u) {
     PyObject *tup = Py_BuildValue("(iLLLLL)", kind, a, b, t, v, u);
     if (!tup) return -1;
@@ -105,17 +122,8 @@ static PyObject *c_scan(PyObject *self, PyObject *args) {
         goto fail;
     }
     for (Py_ssize_t i = 0; i < k; i++) {
-        PyObject *s = PySequence_Fast(PySequence_Fast_GET_ITEM(pseq, i),
-                                      "scan: a path must be a sequence of cells");
-        if (!s) goto fail;
-        paths[i].seq = s;
-        paths[i].items = PySequence_Fast_ITEMS(s);
-        paths[i].n = PySequence_Fast_GET_SIZE(s);
-        opened = i + 1;
-        if (paths[i].n == 0) {
-            PyErr_SetString(PyExc_ValueError, "scan: empty path");
-            goto fail;
-        }
+        opened = i + 1; /* calloc'd: a path not yet opened has seq NULL */
+        if (open_path(&paths[i], PySequence_Fast_GET_ITEM(pseq, i), "scan") < 0) goto fail;
         groups[i] = PyLong_AsLongLong(PySequence_Fast_GET_ITEM(gseq, i));
         if (groups[i] == -1 && PyErr_Occurred()) goto fail;
     }
@@ -305,17 +313,8 @@ static PyObject *c_full(PyObject *self, PyObject *args) {
         goto fail;
     }
     for (Py_ssize_t i = 0; i < k; i++) {
-        PyObject *s = PySequence_Fast(PySequence_Fast_GET_ITEM(pseq, i),
-                                      "full: a path must be a sequence of cells");
-        if (!s) goto fail;
-        paths[i].seq = s;
-        paths[i].items = PySequence_Fast_ITEMS(s);
-        paths[i].n = PySequence_Fast_GET_SIZE(s);
-        opened = i + 1;
-        if (paths[i].n == 0) {
-            PyErr_SetString(PyExc_ValueError, "full: empty path");
-            goto fail;
-        }
+        opened = i + 1; /* calloc'd: a path not yet opened has seq NULL */
+        if (open_path(&paths[i], PySequence_Fast_GET_ITEM(pseq, i), "full") < 0) goto fail;
         cells[i] = malloc((size_t)paths[i].n * sizeof(int64_t));
         if (!cells[i]) {
             PyErr_NoMemory();
