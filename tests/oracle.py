@@ -163,7 +163,30 @@ def assert_plan(problem: MapfProblem, paths, costs, total) -> None:
     ), (total, costs)
 
 
+#: every optimum the oracle proved in this test process, by what it depends on (see _key)
+_OPTIMA: dict[tuple, tuple[float, ...] | None] = {}
+
+
+def _key(problem: MapfProblem, order: tuple[int, ...]) -> tuple:
+    """What the oracle's answer depends on: the free cells, each objective's layer and wait
+    cost, the starts, the goals and the order (not the grid's or an objective's name)."""
+    free = problem.grid.passable
+    layers = tuple((o.layer.tobytes(), o.wait_cost) for o in problem.costs.objectives)
+    return (free.shape, free.tobytes(), layers, problem.starts, problem.goals, tuple(order))
+
+
 def oracle_total(problem: MapfProblem, order: tuple[int, ...]) -> tuple[float, ...] | None:
+    """The lexicographic optimum's total under ``order`` (``None``: no joint plan). A pure
+    function of the problem: an answer is searched once per test process and then looked up
+    (tests ask it again for each weight, algorithm or configuration they run on a draw)."""
+    key = _key(problem, order)
+    if key not in _OPTIMA:
+        _OPTIMA[key] = _search(problem, order)
+    return _OPTIMA[key]
+
+
+def _search(problem: MapfProblem, order: tuple[int, ...]) -> tuple[float, ...] | None:
+    """Dijkstra over the joint states with lexicographically compared cost vectors."""
     model = JointModel(problem)
 
     def key(vec):
