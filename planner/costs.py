@@ -105,6 +105,10 @@ class CostModel:
     move: tuple[tuple[int, ...], ...] = field(init=False, repr=False)
     #: ``wait[i][cell]``: integer cost on objective i of waiting at ``cell``.
     wait: tuple[tuple[int, ...], ...] = field(init=False, repr=False)
+    #: ``move`` and ``wait`` as read-only int64 arrays, one per objective (the arrays the
+    #: tuples are made from; what vectorised code reads)
+    move_arrays: tuple[np.ndarray, ...] = field(init=False, repr=False)
+    wait_arrays: tuple[np.ndarray, ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         objs = tuple(self.objectives)
@@ -121,20 +125,28 @@ class CostModel:
                     f" (WxH), the map is {self.grid.width}x{self.grid.height}"
                 )
         scale = 1 if all(o.integral for o in objs) else FLOAT_SCALE
-        move, wait = [], []
+        move, wait, move_a, wait_a = [], [], [], []
         for o in objs:
             q = np.rint(o.layer.ravel() * scale).astype(np.int64)  # == quantise, per cell
-            mv = tuple(int(v) for v in q)
+            q.setflags(write=False)
+            mv = tuple(q.tolist())
             move.append(mv)
+            move_a.append(q)
             if o.wait_cost is None:
                 wait.append(mv)
+                wait_a.append(q)
             else:
                 w = quantise(float(o.wait_cost), scale)
+                wq = np.full(q.shape, w, dtype=np.int64)
+                wq.setflags(write=False)
                 wait.append(tuple(w for _ in mv))
+                wait_a.append(wq)
         object.__setattr__(self, "objectives", objs)
         object.__setattr__(self, "scale", scale)
         object.__setattr__(self, "move", tuple(move))
         object.__setattr__(self, "wait", tuple(wait))
+        object.__setattr__(self, "move_arrays", tuple(move_a))
+        object.__setattr__(self, "wait_arrays", tuple(wait_a))
 
     @classmethod
     def unit(cls, grid: Grid, name: str = "time") -> CostModel:
@@ -217,26 +229,53 @@ class Packing:
 
     def __post_init__(self) -> None:
         cm = self.costs
-        strictly_positive = any(min(cm.move[i]) > 0 and min(cm.wait[i]) > 0 for i in range(cm.n))
+        mvs, wts = cm.move_arrays, cm.wait_arrays
+        strictly_positive = any(
+            int(mvs[i].min()) > 0 and int(wts[i].min()) > 0 for i in range(cm.n)
+        )
         hidden = not strictly_positive
-        vmax = max(max(max(t) for t in cm.move), max(max(t) for t in cm.wait), 1)
+        vmax = max(max(int(a.max()) for a in mvs), max(int(a.max()) for a in wts), 1)
         bits = int(vmax).bit_length() + HEADROOM_BITS
         ranks = list(self.order.ranks)
         m = len(ranks) + (1 if hidden else 0)
-        weights = {obj: 1 << (bits * (m - 1 - r)) for r, obj in enumerate(ranks)}
         tw = 1 if hidden else 0
-        cells = cm.grid.size
-        move = [tw] * cells
-        wait = [tw] * cells
-        for obj, wgt in weights.items():
-            mv, wt = cm.move[obj], cm.wait[obj]
-            for c in range(cells):
-                move[c] += mv[c] * wgt
-                wait[c] += wt[c] * wgt
+        if bits * m <= 62:  # every packed step fits an int64: pack whole arrays at once
+            move_a = np.full(cm.grid.size, tw, dtype=np.int64)
+            wait_a = move_a.copy()
+            for r, obj in enumerate(ranks):
+                shift = bits * (m - 1 - r)
+                move_a += mvs[obj] << shift
+                wait_a += wts[obj] << shift
+            move, wait = tuple(move_a.tolist()), tuple(wait_a.tolist())
+        else:  # Python integers, one objective at a time
+            mv_l, wt_l = [tw] * cm.grid.size, [tw] * cm.grid.size
+            for r, obj in enumerate(ranks):
+                wgt = 1 << (bits * (m - 1 - r))
+                mv_l = [a + b * wgt for a, b in zip(mv_l, cm.move[obj], strict=True)]
+                wt_l = [a + b * wgt for a, b in zip(wt_l, cm.wait[obj], strict=True)]
+            move, wait = tuple(mv_l), tuple(wt_l)
         object.__setattr__(self, "hidden_time", hidden)
         object.__setattr__(self, "bits", bits)
-        object.__setattr__(self, "move", tuple(move))
-        object.__setattr__(self, "wait", tuple(wait))
+        object.__setattr__(self, "move", move)
+        object.__setattr__(self, "wait", wait)
+
+    @functools.cached_property
+    def tiers(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per-cell step costs as packed tiers, highest first: ``(move, wait)``, int64
+        arrays of shape ``(cells, width)`` (the hidden action count last, when there is one).
+        Read-only; ``move[:, -1]`` is the last tier of every ``self.move``."""
+        cm = self.costs
+        ranks = list(self.order.ranks)
+        move = [cm.move_arrays[i] for i in ranks]
+        wait = [cm.wait_arrays[i] for i in ranks]
+        if self.hidden_time:
+            ones = np.ones(cm.grid.size, dtype=np.int64)
+            move.append(ones)
+            wait.append(ones)
+        out = (np.stack(move, axis=1), np.stack(wait, axis=1))
+        for a in out:
+            a.setflags(write=False)
+        return out
 
     @property
     def width(self) -> int:

@@ -14,6 +14,7 @@ Example
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -79,15 +80,16 @@ class Grid:
         return cls(cells, name=name)
 
     # -- geometry -----------------------------------------------------------------------
-    @property
+    # the geometry is read in inner loops: kept after the first read (the grid is immutable)
+    @functools.cached_property
     def width(self) -> int:
         return int(self.passable.shape[1])
 
-    @property
+    @functools.cached_property
     def height(self) -> int:
         return int(self.passable.shape[0])
 
-    @property
+    @functools.cached_property
     def size(self) -> int:
         """Number of cells (free or not)."""
         return self.width * self.height
@@ -95,6 +97,17 @@ class Grid:
     @property
     def free_cells(self) -> int:
         return int(self.passable.sum())
+
+    @functools.cached_property
+    def free_index(self) -> np.ndarray:
+        """The free cells' indices, ascending (read-only; made on first use).
+
+        >>> Grid.from_strings([".@", ".."]).free_index.tolist()
+        [0, 2, 3]
+        """
+        out = np.flatnonzero(self.passable.ravel())
+        out.setflags(write=False)
+        return out
 
     def in_bounds(self, xy: XY) -> bool:
         x, y = xy

@@ -48,9 +48,11 @@ needs_kernel = pytest.mark.skipif(not _kernel.AVAILABLE, reason="the C kernel is
 
 
 @st.composite
-def worlds(draw):
-    """A grid, a cost model and an order."""
-    w, h = draw(st.integers(2, 6)), draw(st.integers(1, 5))
+def worlds(draw, uniform: bool = False):
+    """A grid, a cost model and an order; ``uniform``: every layer one cost on the free
+    cells (sum-of-costs MAPF and its like; larger grids, so that paths are long)."""
+    big = 2 if uniform else 1
+    w, h = draw(st.integers(2, 6 * big)), draw(st.integers(1, 5 * big))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     free = rng.random((h, w)) >= draw(st.sampled_from([0.0, 0.15, 0.3]))
     free.flat[draw(st.integers(0, w * h - 1))] = True
@@ -58,9 +60,14 @@ def worlds(draw):
     n = draw(st.integers(1, 3))
     objs = []
     for i in range(n):
-        kind = draw(st.sampled_from(["int", "zero-ish", "frac"]))
+        kinds = ["uniform"] if uniform else ["int", "zero-ish", "frac", "uniform"]
+        kind = draw(st.sampled_from(kinds))
         if kind == "int":
             layer = rng.integers(1, 5, size=(h, w)).astype(float)
+        elif kind == "uniform":  # one cost on every free cell (the kernel's breadth-first
+            # cost-to-go), any cost on the blocked ones, which no move enters
+            c = draw(st.sampled_from([0.0, 1.0, 3.0, 1 / 3]))
+            layer = np.where(free, c, rng.integers(0, 5, size=(h, w)))
         elif kind == "zero-ish":  # sparse 0/1 layers: plateaus, hidden action count
             layer = (rng.random((h, w)) < 0.3).astype(float)
         else:
@@ -85,7 +92,7 @@ def _walk(grid: Grid, rng: np.random.Generator, length: int) -> tuple[int, ...]:
 
 @st.composite
 def queries(draw):
-    grid, costs, order, horizon = draw(worlds())
+    grid, costs, order, horizon = draw(st.one_of(worlds(), worlds(uniform=True)))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     free = [int(c) for c in np.flatnonzero(grid.passable.ravel())]
     start, goal = draw(st.sampled_from(free)), draw(st.sampled_from(free))
@@ -153,7 +160,7 @@ def test_kernel_equals_python(q, cap):
 
 @needs_kernel
 @settings(max_examples=100, deadline=None)
-@given(worlds(), st.data())
+@given(st.one_of(worlds(), worlds(uniform=True)), st.data())
 def test_kernel_heuristic_is_the_backward_dijkstra(world, data):
     grid, costs, order, _ = world
     env = LowLevelEnv(grid, order, costs)
@@ -165,6 +172,9 @@ def test_kernel_heuristic_is_the_backward_dijkstra(world, data):
         assert list(_kernel.extension().heuristic(tab)) == want
         # what LowLevelEnv.heuristic returns when the kernel is on
         assert _kernel.extension().packed(tab, env.packing.bits) == packed
+        # the wait-aware bound's least step (the kernel's from the goal's component)
+        least, _ = env.ranking(relaxed).decode(env.least_step(goal, relaxed))
+        assert _kernel.extension().least_step(tab) == _tiers(env, least)
 
 
 @needs_kernel
@@ -193,6 +203,16 @@ def test_compiled_occupancy_counts_equal_the_python_ones(world, data):
             assert table_c.later_visits(v, t) == table_py.later_visits(v, t)
             for u in (*grid.neighbors[v], v):
                 assert table_c.step_conflicts(v, u, t) == table_py.step_conflicts(v, u, t)
+
+
+@needs_kernel
+@settings(max_examples=100, deadline=None)
+@given(worlds())
+def test_kernel_graph_has_the_grids_neighbours(world):
+    grid, costs, order, _ = world
+    env = LowLevelEnv(grid, order, costs)
+    env.kernel_table(0)
+    assert _kernel.extension().neighbors(env._kgraph) == grid.neighbors
 
 
 def _tiers(env: LowLevelEnv, packed: int) -> tuple[int, ...]:

@@ -117,36 +117,23 @@ def conflicts() -> Any:
 def tiers(packing: Packing) -> tuple[np.ndarray, np.ndarray]:
     """Per-cell step costs as packed tiers, highest first: ``(move, wait)``, int64 arrays
     of shape ``(cells, width)`` (the hidden action count last, when the packing has it)."""
-    cm = packing.costs
-    ranks = list(packing.order.ranks)
-    move = [np.asarray(cm.move[i], dtype=np.int64) for i in ranks]
-    wait = [np.asarray(cm.wait[i], dtype=np.int64) for i in ranks]
-    if packing.hidden_time:
-        ones = np.ones(cm.grid.size, dtype=np.int64)
-        move.append(ones)
-        wait.append(ones)
-    return (
-        np.ascontiguousarray(np.stack(move, axis=1)),
-        np.ascontiguousarray(np.stack(wait, axis=1)),
-    )
+    return packing.tiers
 
 
 def graph(grid: Grid, packing: Packing) -> Any | None:
     """The kernel's graph for ``grid`` under ``packing``; ``None`` when it does not fit the
-    kernel (too many tiers or too large a cell cost), so the Python search must run."""
+    kernel (too many tiers or too large a cell cost), so the Python search must run.
+
+    The kernel finds the neighbours itself, from ``grid.passable``, in the order of
+    :attr:`planner.grid.Grid.neighbors` (``tests/test_kernel.py`` checks they are equal).
+    """
     ext = extension()
     if packing.width > MAX_TIERS:
         return None
-    cm = packing.costs
-    vmax = max(max(max(t) for t in cm.move), max(max(t) for t in cm.wait), 1)
-    if int(vmax).bit_length() >= MAX_STEP_BITS:
+    move, wait = packing.tiers
+    if int(max(move.max(), wait.max(), 1)).bit_length() >= MAX_STEP_BITS:
         return None
-    degs = np.fromiter((len(nb) for nb in grid.neighbors), dtype=np.int32, count=grid.size)
-    off = np.zeros(grid.size + 1, dtype=np.int32)
-    np.cumsum(degs, out=off[1:])
-    nbr = np.fromiter((u for nb in grid.neighbors for u in nb), dtype=np.int32, count=off[-1])
-    move, wait = tiers(packing)
-    return ext.graph(off, nbr, move, wait, packing.width)
+    return ext.graph(grid.passable, grid.width, move, wait, packing.width)
 
 
 def pack(packing: Packing, words: tuple[int, ...]) -> int:

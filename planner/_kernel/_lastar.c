@@ -13,9 +13,11 @@
  * integers, as long as no field exceeds its bit width (which the packing guarantees for
  * costs, and 2^32 conflicts cannot happen). Every addition is overflow-checked.
  *
- * Objects are PyCapsules: "graph" (the grid's neighbours and the step-cost tiers of one
- * packing) and "table" (one goal under one ranking: exact cost-to-go h per cell, from a
- * backward Dijkstra, and the successor lists LA* iterates).
+ * Objects are PyCapsules: "graph" (the grid's neighbours, built here from its free cells,
+ * the step-cost tiers of one packing and, per ranking, their encoded steps) and "table"
+ * (one goal under one ranking: exact cost-to-go h per cell, from a backward Dijkstra, or a
+ * breadth-first search where every move costs the same). LA* iterates a cell's
+ * successors from the graph, so a new goal costs one search over the map and nothing else.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -50,19 +52,37 @@ typedef struct {
     int size;
     int width;  /* packed cost tiers */
     int *off;   /* size + 1 */
-    int *nbr;   /* CSR */
+    int *nbr;   /* CSR: each cell's neighbours in planner.grid.Grid's order */
     i64 *move;  /* size * width: tiers of entering a cell */
     i64 *wait;  /* size * width: tiers of waiting at a cell */
+    /* every cell that has a neighbour costs the same to enter (ustep): the cost-to-go is
+       the number of moves times ustep, so a breadth-first search computes it */
+    int uniform;
+    i64 ustep[MAXW];
+    int *comp;  /* connected component of each cell */
+    i64 *cmin;  /* per component: the least step tiers of any action inside it */
+    /* per ranking ([0] exact, [1] relaxed), made by the first table of that ranking: the
+       encoded (W-word) cost of entering (emove) and of waiting at (ewait) each cell */
+    i64 *emove[2], *ewait[2];
 } Graph;
 
-static void graph_free(PyObject *cap) {
-    Graph *g = (Graph *)PyCapsule_GetPointer(cap, "mrcussp.graph");
+static void graph_release(Graph *g) {
     if (!g) return;
     free(g->off);
     free(g->nbr);
     free(g->move);
     free(g->wait);
+    free(g->comp);
+    free(g->cmin);
+    for (int r = 0; r < 2; r++) {
+        free(g->emove[r]);
+        free(g->ewait[r]);
+    }
     free(g);
+}
+
+static void graph_free(PyObject *cap) {
+    graph_release((Graph *)PyCapsule_GetPointer(cap, "mrcussp.graph"));
 }
 
 static int read_buffer(PyObject *obj, Py_buffer *view, Py_ssize_t itemsize, const char *what) {
@@ -75,85 +95,166 @@ static int read_buffer(PyObject *obj, Py_buffer *view, Py_ssize_t itemsize, cons
     return 0;
 }
 
-/* graph(off: int32[size+1], nbr: int32[], move: int64[size*width], wait: ..., width) */
+/* the grid's 4-neighbours, in Grid's order (x + 1, x - 1, y + 1, y - 1), as CSR; the
+   connected components; 0, or -1 on memory error */
+static int graph_cells(Graph *g, const unsigned char *free_, int cols) {
+    const int size = g->size, rows = size / cols;
+    g->off = (int *)malloc((size + 1) * sizeof(int));
+    g->nbr = (int *)malloc((4 * (size_t)size + 1) * sizeof(int));
+    g->comp = (int *)malloc(size * sizeof(int));
+    if (!g->off || !g->nbr || !g->comp) return -1;
+    int n = 0;
+    for (int c = 0; c < size; c++) {
+        g->off[c] = n;
+        if (!free_[c]) continue;
+        const int x = c % cols, y = c / cols;
+        if (x + 1 < cols && free_[c + 1]) g->nbr[n++] = c + 1;
+        if (x > 0 && free_[c - 1]) g->nbr[n++] = c - 1;
+        if (y + 1 < rows && free_[c + cols]) g->nbr[n++] = c + cols;
+        if (y > 0 && free_[c - cols]) g->nbr[n++] = c - cols;
+    }
+    g->off[size] = n;
+    /* components, breadth first (g->comp doubles as the visited mark) */
+    int *queue = (int *)malloc(size * sizeof(int));
+    if (!queue) return -1;
+    for (int c = 0; c < size; c++) g->comp[c] = -1;
+    int ncomp = 0;
+    for (int s = 0; s < size; s++) {
+        if (g->comp[s] >= 0) continue;
+        int head = 0, tail = 0;
+        g->comp[s] = ncomp;
+        queue[tail++] = s;
+        while (head < tail) {
+            const int u = queue[head++];
+            for (int k = g->off[u]; k < g->off[u + 1]; k++) {
+                const int p = g->nbr[k];
+                if (g->comp[p] < 0) {
+                    g->comp[p] = ncomp;
+                    queue[tail++] = p;
+                }
+            }
+        }
+        ncomp++;
+    }
+    free(queue);
+    /* per component the least action: waiting at any of its cells, entering any of its
+       cells that has a neighbour (what planner.lastar.LowLevelEnv.least_step takes the
+       minimum of, over the successors of the cells that reach a goal in it) */
+    const int w = g->width;
+    g->cmin = (i64 *)malloc((size_t)ncomp * w * sizeof(i64));
+    char *seen = (char *)calloc(ncomp ? ncomp : 1, 1);
+    if (!g->cmin || !seen) {
+        free(seen);
+        return -1;
+    }
+    for (int v = 0; v < size; v++) {
+        i64 *m = g->cmin + (size_t)g->comp[v] * w;
+        const i64 *wt = g->wait + (size_t)v * w;
+        if (!seen[g->comp[v]] || vcmp(wt, m, w) < 0) memcpy(m, wt, w * sizeof(i64));
+        seen[g->comp[v]] = 1;
+        const i64 *mv = g->move + (size_t)v * w;
+        if (g->off[v + 1] > g->off[v] && vcmp(mv, m, w) < 0) memcpy(m, mv, w * sizeof(i64));
+    }
+    free(seen);
+    /* uniform entering costs */
+    g->uniform = 1;
+    int first = -1;
+    for (int v = 0; v < size && g->uniform; v++) {
+        if (g->off[v + 1] == g->off[v]) continue;
+        if (first < 0) {
+            first = v;
+        } else if (vcmp(g->move + (size_t)v * w, g->move + (size_t)first * w, w) != 0) {
+            g->uniform = 0;
+        }
+    }
+    memset(g->ustep, 0, sizeof(g->ustep));
+    if (first >= 0) memcpy(g->ustep, g->move + (size_t)first * w, w * sizeof(i64));
+    return 0;
+}
+
+/* graph(passable: bool[rows * cols], cols, move: int64[size * width], wait: ..., width) */
 static PyObject *k_graph(PyObject *self, PyObject *args) {
-    PyObject *o_off, *o_nbr, *o_move, *o_wait;
-    int width;
-    if (!PyArg_ParseTuple(args, "OOOOi", &o_off, &o_nbr, &o_move, &o_wait, &width)) return NULL;
+    PyObject *o_free, *o_move, *o_wait;
+    int cols, width;
+    if (!PyArg_ParseTuple(args, "OiOOi", &o_free, &cols, &o_move, &o_wait, &width)) return NULL;
     if (width < 1 || width + 1 > MAXW) {
         PyErr_Format(PyExc_ValueError, "graph: width %d outside 1..%d", width, MAXW - 1);
         return NULL;
     }
-    Py_buffer b_off, b_nbr, b_move, b_wait;
-    if (read_buffer(o_off, &b_off, 4, "off") < 0) return NULL;
-    if (read_buffer(o_nbr, &b_nbr, 4, "nbr") < 0) goto e1;
-    if (read_buffer(o_move, &b_move, 8, "move") < 0) goto e2;
-    if (read_buffer(o_wait, &b_wait, 8, "wait") < 0) goto e3;
-    Py_ssize_t size = b_off.len / 4 - 1;
-    Py_ssize_t nn = b_nbr.len / 4;
-    const int *off = (const int *)b_off.buf;
-    if (size < 1 || b_move.len / 8 != size * width || b_wait.len / 8 != size * width ||
-        off[0] != 0 || off[size] != nn) {
+    Py_buffer b_free, b_move, b_wait;
+    if (read_buffer(o_free, &b_free, 1, "passable") < 0) return NULL;
+    if (read_buffer(o_move, &b_move, 8, "move") < 0) goto e1;
+    if (read_buffer(o_wait, &b_wait, 8, "wait") < 0) goto e2;
+    Py_ssize_t size = b_free.len;
+    if (cols < 1 || size < 1 || size % cols != 0 || size > INT32_MAX / 4 ||
+        b_move.len / 8 != size * width || b_wait.len / 8 != size * width) {
         PyErr_SetString(PyExc_ValueError, "graph: inconsistent array sizes");
-        goto e4;
-    }
-    for (Py_ssize_t i = 0; i < nn; i++) {
-        int u = ((const int *)b_nbr.buf)[i];
-        if (u < 0 || u >= size) {
-            PyErr_SetString(PyExc_ValueError, "graph: neighbour out of range");
-            goto e4;
-        }
+        goto e3;
     }
     for (Py_ssize_t i = 0; i < size * width; i++) {
         if (((const i64 *)b_move.buf)[i] < 0 || ((const i64 *)b_wait.buf)[i] < 0) {
             PyErr_SetString(PyExc_ValueError, "graph: negative step cost");
-            goto e4;
+            goto e3;
         }
     }
     Graph *g = (Graph *)calloc(1, sizeof(Graph));
     if (!g) goto nomem;
     g->size = (int)size;
     g->width = width;
-    g->off = (int *)malloc(b_off.len);
-    g->nbr = (int *)malloc(b_nbr.len ? b_nbr.len : 1);
     g->move = (i64 *)malloc(b_move.len);
     g->wait = (i64 *)malloc(b_wait.len);
-    if (!g->off || !g->nbr || !g->move || !g->wait) {
-        free(g->off);
-        free(g->nbr);
-        free(g->move);
-        free(g->wait);
-        free(g);
+    if (!g->move || !g->wait) {
+        graph_release(g);
         goto nomem;
     }
-    memcpy(g->off, b_off.buf, b_off.len);
-    memcpy(g->nbr, b_nbr.buf, b_nbr.len);
     memcpy(g->move, b_move.buf, b_move.len);
     memcpy(g->wait, b_wait.buf, b_wait.len);
-    PyBuffer_Release(&b_off);
-    PyBuffer_Release(&b_nbr);
+    if (graph_cells(g, (const unsigned char *)b_free.buf, cols) < 0) {
+        graph_release(g);
+        goto nomem;
+    }
+    PyBuffer_Release(&b_free);
     PyBuffer_Release(&b_move);
     PyBuffer_Release(&b_wait);
     PyObject *cap = PyCapsule_New(g, "mrcussp.graph", graph_free);
-    if (!cap) {
-        free(g->off);
-        free(g->nbr);
-        free(g->move);
-        free(g->wait);
-        free(g);
-    }
+    if (!cap) graph_release(g);
     return cap;
 nomem:
     PyErr_NoMemory();
-e4:
-    PyBuffer_Release(&b_wait);
 e3:
-    PyBuffer_Release(&b_move);
+    PyBuffer_Release(&b_wait);
 e2:
-    PyBuffer_Release(&b_nbr);
+    PyBuffer_Release(&b_move);
 e1:
-    PyBuffer_Release(&b_off);
+    PyBuffer_Release(&b_free);
     return NULL;
+}
+
+/* neighbors(graph) -> tuple of per-cell neighbour tuples (what Grid.neighbors holds); for
+   tests */
+static PyObject *k_neighbors(PyObject *self, PyObject *cap) {
+    Graph *g = (Graph *)PyCapsule_GetPointer(cap, "mrcussp.graph");
+    if (!g) return NULL;
+    PyObject *out = PyTuple_New(g->size);
+    if (!out) return NULL;
+    for (int v = 0; v < g->size; v++) {
+        PyObject *item = PyTuple_New(g->off[v + 1] - g->off[v]);
+        if (!item) {
+            Py_DECREF(out);
+            return NULL;
+        }
+        for (int k = g->off[v]; k < g->off[v + 1]; k++) {
+            PyObject *x = PyLong_FromLong(g->nbr[k]);
+            if (!x) {
+                Py_DECREF(item);
+                Py_DECREF(out);
+                return NULL;
+            }
+            PyTuple_SET_ITEM(item, k - g->off[v], x);
+        }
+        PyTuple_SET_ITEM(out, v, item);
+    }
+    return out;
 }
 
 /* ---- a binary min-heap of fixed-width i64 records, keyed on their first `cmpw` words -- */
@@ -224,16 +325,23 @@ static void heap_pop(Heap *h, i64 *out) {
     rcopy(h->a + i * R, last, R);
 }
 
+/* out = n * step, word by word (n >= 0); -1 on overflow */
+static inline int wait_bound(i64 *out, const i64 *step, i64 n, int w) {
+    for (int i = 0; i < w; i++) {
+        if (__builtin_mul_overflow(step[i], n, &out[i])) return -1;
+    }
+    return 0;
+}
+
 /* ---- table: one goal under one ranking ------------------------------------------------ */
 typedef struct {
-    PyObject *graph; /* owned reference: keeps the Graph alive */
+    PyObject *graph; /* owned reference: keeps the Graph (and its encoded steps) alive */
+    const Graph *g;
     int size, W, ccpos, goal;
-    i64 *h;     /* size * W, encoded; h[v*W] < 0: v cannot reach the goal */
-    int *soff;  /* size + 1 */
-    int *scell; /* successor cells */
-    i64 *sstep; /* per successor: encoded step cost (W words) */
-    i64 *sh;    /* per successor: encoded h (W words) */
-    i64 mstep[MAXW]; /* the least encoded step cost of any successor (lexicographic) */
+    i64 *h;           /* size * W, encoded; h[v*W] < 0: v cannot reach the goal */
+    const i64 *emove; /* the graph's encoded cost of entering each cell (size * W) */
+    const i64 *ewait; /* ... and of waiting at it */
+    i64 mstep[MAXW];  /* the least encoded step cost of any successor (lexicographic) */
 } Table;
 
 static void table_free(PyObject *cap) {
@@ -241,10 +349,6 @@ static void table_free(PyObject *cap) {
     if (!t) return;
     Py_XDECREF(t->graph);
     free(t->h);
-    free(t->soff);
-    free(t->scell);
-    free(t->sstep);
-    free(t->sh);
     free(t);
 }
 
@@ -254,13 +358,79 @@ static inline void encode(i64 *out, const i64 *tiers, int width, int ccpos) {
     for (int i = 0; i <= width; i++) out[i] = (i == ccpos) ? 0 : tiers[j++];
 }
 
-/* backward Dijkstra from goal: dist (size*width tiers), dist[v*width] = -1 unreachable */
+/* the graph's encoded step costs under one ranking, made once; -1 on memory error */
+static int graph_encoded(Graph *g, int relaxed) {
+    if (g->emove[relaxed]) return 0;
+    const int w = g->width, W = w + 1, ccpos = relaxed ? w - 1 : w;
+    i64 *em = (i64 *)malloc((size_t)g->size * W * sizeof(i64));
+    i64 *ew = (i64 *)malloc((size_t)g->size * W * sizeof(i64));
+    if (!em || !ew) {
+        free(em);
+        free(ew);
+        return -1;
+    }
+    for (int v = 0; v < g->size; v++) {
+        encode(em + (size_t)v * W, g->move + (size_t)v * w, w, ccpos);
+        encode(ew + (size_t)v * W, g->wait + (size_t)v * w, w, ccpos);
+    }
+    g->emove[relaxed] = em;
+    g->ewait[relaxed] = ew;
+    return 0;
+}
+
+/* breadth first from goal: hops[v] moves to the goal (-1: unreachable); 0 or -1 (memory) */
+static int bfs(const Graph *g, int goal, int *hops) {
+    int *queue = (int *)malloc(g->size * sizeof(int));
+    if (!queue) return -1;
+    for (int v = 0; v < g->size; v++) hops[v] = -1;
+    int head = 0, tail = 0;
+    hops[goal] = 0;
+    queue[tail++] = goal;
+    while (head < tail) {
+        const int u = queue[head++];
+        for (int k = g->off[u]; k < g->off[u + 1]; k++) {
+            const int p = g->nbr[k];
+            if (hops[p] < 0) {
+                hops[p] = hops[u] + 1;
+                queue[tail++] = p;
+            }
+        }
+    }
+    free(queue);
+    return 0;
+}
+
+/* backward Dijkstra from goal: dist (size*width tiers), dist[v*width] = -1 unreachable.
+   Where every cell with a neighbour costs the same to enter (g->uniform), the cost-to-go
+   is the number of moves times that cost, what the Dijkstra finds: a breadth-first search
+   computes it. 0, or -1 with an exception set */
 static int dijkstra(const Graph *g, int goal, i64 *dist) {
     int w = g->width;
     for (int i = 0; i < g->size * w; i++) dist[i] = -1;
+    if (g->uniform) {
+        int *hops = (int *)malloc(g->size * sizeof(int));
+        if (!hops || bfs(g, goal, hops) < 0) {
+            free(hops);
+            PyErr_NoMemory();
+            return -1;
+        }
+        for (int v = 0; v < g->size; v++) {
+            if (hops[v] < 0) continue;
+            if (wait_bound(dist + (size_t)v * w, g->ustep, hops[v], w) < 0) {
+                free(hops);
+                PyErr_SetString(PyExc_OverflowError, "cost-to-go exceeds 64 bits in a tier");
+                return -1;
+            }
+        }
+        free(hops);
+        return 0;
+    }
     Heap hp;
     /* record: d (w words), u */
-    if (heap_init(&hp, w + 1, w + 1) < 0) return -1;
+    if (heap_init(&hp, w + 1, w + 1) < 0) {
+        PyErr_NoMemory();
+        return -1;
+    }
     i64 rec[MAXW + 1], nd[MAXW];
     memset(dist + (size_t)goal * w, 0, w * sizeof(i64));
     memset(rec, 0, sizeof(rec));
@@ -294,7 +464,9 @@ overflow:
     return -1;
 }
 
-/* table(graph, goal, relaxed) */
+/* table(graph, goal, relaxed): the goal's cost-to-go h per cell; LA* takes the successors
+   of a cell from the graph (its neighbours in order, then the wait, the cells that cannot
+   reach the goal left out) and their step costs from the graph's encoded steps */
 static PyObject *k_table(PyObject *self, PyObject *args) {
     PyObject *gcap;
     int goal, relaxed;
@@ -311,38 +483,29 @@ static PyObject *k_table(PyObject *self, PyObject *args) {
         return NULL;
     }
     int ccpos = relaxed ? w - 1 : w;
+    if (graph_encoded(g, relaxed) < 0) return PyErr_NoMemory();
     Table *t = (Table *)calloc(1, sizeof(Table));
     i64 *dist = (i64 *)malloc((size_t)size * w * sizeof(i64));
-    if (!t || !dist) {
+    if (t) t->h = (i64 *)malloc((size_t)size * W * sizeof(i64));
+    if (!t || !dist || !t->h) {
+        if (t) free(t->h);
         free(t);
         free(dist);
         return PyErr_NoMemory();
     }
     if (dijkstra(g, goal, dist) < 0) {
+        free(t->h);
         free(t);
         free(dist);
         return NULL;
     }
-    int nsucc = g->off[size] + size;
+    t->g = g;
     t->size = size;
     t->W = W;
     t->ccpos = ccpos;
     t->goal = goal;
-    t->h = (i64 *)malloc((size_t)size * W * sizeof(i64));
-    t->soff = (int *)malloc((size + 1) * sizeof(int));
-    t->scell = (int *)malloc(nsucc * sizeof(int));
-    t->sstep = (i64 *)malloc((size_t)nsucc * W * sizeof(i64));
-    t->sh = (i64 *)malloc((size_t)nsucc * W * sizeof(i64));
-    if (!t->h || !t->soff || !t->scell || !t->sstep || !t->sh) {
-        free(dist);
-        free(t->h);
-        free(t->soff);
-        free(t->scell);
-        free(t->sstep);
-        free(t->sh);
-        free(t);
-        return PyErr_NoMemory();
-    }
+    t->emove = g->emove[relaxed];
+    t->ewait = g->ewait[relaxed];
     for (int v = 0; v < size; v++) {
         if (dist[(size_t)v * w] < 0) {
             for (int i = 0; i < W; i++) t->h[(size_t)v * W + i] = -1;
@@ -350,30 +513,10 @@ static PyObject *k_table(PyObject *self, PyObject *args) {
             encode(t->h + (size_t)v * W, dist + (size_t)v * w, w, ccpos);
         }
     }
-    /* per cell: neighbours in the grid's order, then the wait; unreachable cells left out */
-    int n = 0;
-    for (int v = 0; v < size; v++) {
-        t->soff[v] = n;
-        int deg = g->off[v + 1] - g->off[v];
-        for (int k = 0; k <= deg; k++) {
-            int u = k < deg ? g->nbr[g->off[v] + k] : v;
-            if (dist[(size_t)u * w] < 0) continue;
-            t->scell[n] = u;
-            const i64 *step = (u == v) ? g->wait + (size_t)v * w : g->move + (size_t)u * w;
-            encode(t->sstep + (size_t)n * W, step, w, ccpos);
-            memcpy(t->sh + (size_t)n * W, t->h + (size_t)u * W, W * sizeof(i64));
-            n++;
-        }
-    }
-    t->soff[size] = n;
-    /* the cheapest step, for the wait-aware bound of plan(): every step before parking
-       costs at least this (zero when the table has no step) */
-    memset(t->mstep, 0, sizeof(t->mstep));
-    for (int s = 0; s < n; s++) {
-        const i64 *st = t->sstep + (size_t)s * W;
-        if (s == 0 || vcmp(st, t->mstep, W) < 0) memcpy(t->mstep, st, W * sizeof(i64));
-    }
     free(dist);
+    /* the cheapest step, for the wait-aware bound of plan(): every step toward the goal
+       costs at least the least action of the goal's component (graph_cells) */
+    encode(t->mstep, g->cmin + (size_t)g->comp[goal] * w, w, ccpos);
     Py_INCREF(gcap);
     t->graph = gcap;
     PyObject *cap = PyCapsule_New(t, "mrcussp.table", table_free);
@@ -381,10 +524,6 @@ static PyObject *k_table(PyObject *self, PyObject *args) {
         Py_DECREF(gcap);
         t->graph = NULL;
         free(t->h);
-        free(t->soff);
-        free(t->scell);
-        free(t->sstep);
-        free(t->sh);
         free(t);
     }
     return cap;
@@ -421,6 +560,25 @@ static PyObject *k_heuristic(PyObject *self, PyObject *cap) {
 fail:
     Py_DECREF(out);
     return NULL;
+}
+
+/* least_step(table) -> the tiers of the least step cost of any successor (what
+   planner.lastar.LowLevelEnv.least_step is to the Python search); for tests */
+static PyObject *k_least_step(PyObject *self, PyObject *cap) {
+    Table *t = (Table *)PyCapsule_GetPointer(cap, "mrcussp.table");
+    if (!t) return NULL;
+    PyObject *out = PyTuple_New(t->W - 1);
+    if (!out) return NULL;
+    for (int i = 0, j = 0; i < t->W; i++) {
+        if (i == t->ccpos) continue;
+        PyObject *x = PyLong_FromLongLong(t->mstep[i]);
+        if (!x) {
+            Py_DECREF(out);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(out, j++, x);
+    }
+    return out;
 }
 
 /* packed(table, bits) -> list of Python ints: the Packing's integer of each cell's h (None:
@@ -482,14 +640,6 @@ fail:
 }
 
 /* ---- LA* ------------------------------------------------------------------------------ */
-/* out = n * step, word by word (n >= 0); -1 on overflow */
-static inline int wait_bound(i64 *out, const i64 *step, i64 n, int w) {
-    for (int i = 0; i < w; i++) {
-        if (__builtin_mul_overflow(step[i], n, &out[i])) return -1;
-    }
-    return 0;
-}
-
 /* heap record: f (W), h (W), seq | cell, t, key */
 #define R_SEQ(W) (2 * (W))
 #define R_CELL(W) (2 * (W) + 1)
@@ -662,6 +812,7 @@ static PyObject *k_plan(PyObject *self, PyObject *args) {
     Table *T = (Table *)PyCapsule_GetPointer(tcap, "mrcussp.table");
     if (!T) return NULL;
     const int W = T->W, size = T->size, goal = T->goal, ccpos = T->ccpos;
+    const Graph *G = T->g;
     /* the cost limit, encoded with a zero conflict word: f >= lim  <=>  cost >= limit */
     i64 lim[MAXW];
     const int has_limit = o_limit != Py_None;
@@ -817,8 +968,14 @@ static PyObject *k_plan(PyObject *self, PyObject *args) {
         const i64 base_e = t * size;
         const int constrained = nt <= last_c;
         const int edges_here = constrained && (!epre || map_has(epre, base_e + v));
-        for (int s = T->soff[v]; s < T->soff[v + 1]; s++) {
-            const int u = T->scell[s];
+        /* successors: the neighbours in the grid's order, then the wait; cells that
+           cannot reach the goal left out (none do, next to a cell that can) */
+        const int deg = G->off[v + 1] - G->off[v];
+        const int *nbv = G->nbr + G->off[v];
+        for (int s = 0; s <= deg; s++) {
+            const int u = s < deg ? nbv[s] : (int)v;
+            const i64 *hu = T->h + (size_t)u * W;
+            if (hu[0] < 0) continue;
             if (constrained &&
                 (map_has(k.vx, nt * size + u) ||
                  (edges_here && map_has(k.ed, (base_e + v) * size + u))))
@@ -827,7 +984,8 @@ static PyObject *k_plan(PyObject *self, PyObject *args) {
                 i64 *r = map_find(k.rg, u);
                 if (r && nt >= *r) continue;
             }
-            if (vadd(ngcc, gcc, T->sstep + (size_t)s * W, W) < 0) goto overflow;
+            const i64 *step = s < deg ? T->emove + (size_t)u * W : T->ewait + (size_t)v * W;
+            if (vadd(ngcc, gcc, step, W) < 0) goto overflow;
             if (use_table) {
                 /* keys past the table's last time are absent: skip the lookups */
                 i64 c = 0, e = 0;
@@ -840,7 +998,6 @@ static PyObject *k_plan(PyObject *self, PyObject *args) {
                 }
                 if (__builtin_add_overflow(ngcc[ccpos], c, &ngcc[ccpos])) goto overflow;
             }
-            const i64 *hu = T->sh + (size_t)s * W;
             if (nt < t_park) {
                 if (wait_bound(hw, T->mstep, t_park - nt, W) < 0) goto overflow;
                 if (vcmp(hw, hu, W) > 0) hu = hw;
@@ -880,9 +1037,11 @@ done:
 }
 
 static PyMethodDef methods[] = {
-    {"graph", k_graph, METH_VARARGS, "graph(off, nbr, move, wait, width) -> capsule"},
+    {"graph", k_graph, METH_VARARGS, "graph(passable, cols, move, wait, width) -> capsule"},
+    {"neighbors", k_neighbors, METH_O, "neighbors(graph) -> per-cell neighbour tuples"},
     {"table", k_table, METH_VARARGS, "table(graph, goal, relaxed) -> capsule"},
     {"heuristic", k_heuristic, METH_O, "heuristic(table) -> per-cell cost-to-go tiers"},
+    {"least_step", k_least_step, METH_O, "least_step(table) -> tiers of the least step"},
     {"packed", k_packed, METH_VARARGS, "packed(table, bits) -> per-cell packed cost-to-go"},
     {"plan", k_plan, METH_VARARGS, "LA* on one table (see planner/_kernel/__init__.py)"},
     {"count", k_count, METH_VARARGS,

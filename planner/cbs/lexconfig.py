@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
+import numpy as np
+
 from planner.lastar import LowLevelEnv
 from planner.problem import MapfProblem
 
@@ -194,10 +196,8 @@ PLAIN_TREE_MERGE = 1024
 
 def positive_lead(problem: MapfProblem, lead: int) -> bool:
     """Does every move and every wait on a free cell cost something in objective ``lead``?"""
-    cm = problem.costs
-    move, wait = cm.move[lead], cm.wait[lead]
-    free = [c for c, ok in enumerate(problem.grid.passable.ravel()) if ok]
-    return all(move[c] > 0 and wait[c] > 0 for c in free)
+    cm, free = problem.costs, problem.grid.free_index
+    return bool(np.all(cm.move_arrays[lead][free] > 0) and np.all(cm.wait_arrays[lead][free] > 0))
 
 
 def relaxes(rank: ConflictRank, env: LowLevelEnv, problem: MapfProblem) -> bool:
@@ -206,8 +206,9 @@ def relaxes(rank: ConflictRank, env: LowLevelEnv, problem: MapfProblem) -> bool:
         return False
     if rank is ConflictRank.RELAXED:
         return True
-    free = [c for c, ok in enumerate(problem.grid.passable.ravel()) if ok]
-    if not free:
+    free = problem.grid.free_index
+    if not free.size:
         return False
-    zero = sum(1 for c in free if env.last_tier(env.packing.move[c]) == 0)
-    return zero >= AUTO_FREE_SHARE * len(free)
+    # the last packed tier of entering each free cell (``env.last_tier`` of ``packing.move``)
+    zero = int(np.count_nonzero(env.packing.tiers[0][free, -1] == 0))
+    return zero >= AUTO_FREE_SHARE * free.size
