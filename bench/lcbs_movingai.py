@@ -10,9 +10,10 @@
 maze-32-32-2 and empty-32-32, one objective (sum of costs), k = 10, 20, 30, ... until no
 instance of a k is solved (or ``--max-k``). Each row shows LCBS's count and median seconds
 next to CBSH2-RTC's, read from ``../shared/data/peers/cbsh2rtc-shared.jsonl`` (never
-hard-coded), the ratio of the two medians over the instances both solved, and whether every
-instance both solved has LCBS's sum of costs equal to CBSH2-RTC's proven optimum (a
-mismatch makes the command exit 1).
+hard-coded), the ratio of the two medians over the instances both solved (and the same
+with LCBS's CPU seconds of the solve, ``time.process_time``, which a loaded machine inflates
+far less than wall seconds), and whether every instance both solved has LCBS's sum of costs
+equal to CBSH2-RTC's proven optimum (a mismatch makes the command exit 1).
 
 Maps with scenarios (room-32-32-4, maze-32-32-2, empty-32-32) use instance i = the first N
 rows of ``<map>-even-i.scen``; random-32-32-10 and warehouse-20-40-10-2-2 use seeded random
@@ -158,14 +159,15 @@ def _solve(run: Run, conn: Connection) -> None:
 
         problem = build_problem(run)
         cfg = replace(LcbsConfig(), **VARIANTS[run.variant])
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = lcbs(problem, time_limit=run.budget, config=cfg)
-        secs = time.perf_counter() - t0
+        secs, cpu = time.perf_counter() - t0, time.process_time() - c0
         valid = res.solved and validate_plan(problem, res.paths, res.costs) == []
         out = {
             "status": res.status.value,
             "valid": valid,
             "seconds": secs,
+            "cpu_seconds": cpu,
             "ct_expanded": res.stats.ct_expanded,
             "low_level_searches": res.stats.low_level_searches,
             "total": list(res.total),
@@ -305,6 +307,7 @@ def ladder_rows(results: list[dict], refs: dict[tuple[str, int, int], Reference]
             if r["valid"] and (v := theirs[r["instance"]]) is not None and v.solved
         ]
         lcbs_both = _median([r["seconds"] for r, _ in both])
+        cpu_both = _median([r["cpu_seconds"] for r, _ in both if "cpu_seconds" in r])
         ref_both = _median([v.seconds for _, v in both if v.seconds is not None])
         mismatches = [
             {"instance": r["instance"], "lcbs": r["total"], "cbsh2rtc": v.soc}
@@ -339,9 +342,13 @@ def ladder_rows(results: list[dict], refs: dict[tuple[str, int, int], Reference]
                 ),
                 "both": len(both),
                 "lcbs_median_both_s": lcbs_both,
+                "lcbs_median_both_cpu_s": cpu_both,
                 "cbsh2rtc_median_both_s": ref_both,
                 "ratio_of_medians": (
                     lcbs_both / ref_both if lcbs_both is not None and ref_both else None
+                ),
+                "cpu_ratio_of_medians": (
+                    cpu_both / ref_both if cpu_both is not None and ref_both else None
                 ),
                 "soc_checked": len(both),
                 "soc_mismatches": mismatches,
@@ -356,6 +363,7 @@ def ladder_overall(results: list[dict], refs: dict[tuple[str, int, int], Referen
     known = [(r, v) for r, v in pairs if v is not None]
     both = [(r, v) for r, v in known if r["valid"] and v.solved]
     ratios = [r["seconds"] / v.seconds for r, v in both if v.seconds]
+    cpu = [r["cpu_seconds"] / v.seconds for r, v in both if v.seconds and "cpu_seconds" in r]
     return {
         "instances_with_reference": len(known),
         "lcbs_solved": sum(1 for r, _ in known if r["valid"]),
@@ -364,6 +372,9 @@ def ladder_overall(results: list[dict], refs: dict[tuple[str, int, int], Referen
         "cbsh2rtc_only": sum(1 for r, v in known if v.solved and not r["valid"]),
         "lcbs_only": sum(1 for r, v in known if r["valid"] and not v.solved),
         "median_of_ratios": _median(ratios),
+        #: the same with LCBS's CPU seconds of the solve (what a loaded machine inflates
+        #: least; CBSH2-RTC's are its own run's runtime)
+        "median_of_cpu_ratios": _median(cpu),
         "soc_mismatches": sum(1 for r, v in both if r["total"] != [v.soc]),
     }
 
@@ -376,8 +387,9 @@ def ladder_table(rows: list[dict]) -> str:
     """The ladder as a Markdown table (readable in a terminal too)."""
     lines = [
         "| map | k | LCBS solved | LCBS median s | CBSH2-RTC solved | CBSH2-RTC median s"
-        " | both | ratio of medians (both) | sum of costs = CBSH2-RTC | crashed |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        " | both | ratio of medians (both) | CPU ratio (both) | sum of costs = CBSH2-RTC"
+        " | crashed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         n = r["instances"]
@@ -388,7 +400,8 @@ def ladder_table(rows: list[dict]) -> str:
         lines.append(
             f"| {r['map']} | {r['k']} | {r['lcbs_solved']}/{n} | {_fmt(r['lcbs_median_s'])}"
             f" | {ref} | {_fmt(r['cbsh2rtc_median_s'])} | {r['both']}"
-            f" | {_fmt(r['ratio_of_medians'])} | {soc} | {len(r['crashed'])} |"
+            f" | {_fmt(r['ratio_of_medians'])} | {_fmt(r['cpu_ratio_of_medians'])} | {soc}"
+            f" | {len(r['crashed'])} |"
         )
     return "\n".join(lines)
 
@@ -453,7 +466,8 @@ def main() -> int:
             f" LCBS solved {overall['lcbs_solved']}, CBSH2-RTC {overall['cbsh2rtc_solved']},"
             f" both {overall['both']} (CBSH2-RTC only {overall['cbsh2rtc_only']}, LCBS only"
             f" {overall['lcbs_only']}); median of per-instance ratios LCBS/CBSH2-RTC"
-            f" {_fmt(overall['median_of_ratios'])}; sum-of-costs mismatches"
+            f" {_fmt(overall['median_of_ratios'])} (CPU seconds:"
+            f" {_fmt(overall['median_of_cpu_ratios'])}); sum-of-costs mismatches"
             f" {overall['soc_mismatches']}"
         )
         payload: dict = {"meta": meta, "overall": overall, "rows": rows, "results": results}

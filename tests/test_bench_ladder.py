@@ -69,3 +69,7 @@ def test_ladder_rows_compare_on_instances_both_solved_and_flag_wrong_costs():
     overall = ladder_overall(results, refs)
     assert overall["soc_mismatches"] == 1 and overall["cbsh2rtc_only"] == 1
     assert overall["lcbs_only"] == 1 and overall["median_of_ratios"] == (2.0 / 0.5 + 6.0) / 2
+    assert overall["median_of_cpu_ratios"] is None  # these results carry no CPU seconds
+    results[0]["cpu_seconds"], results[1]["cpu_seconds"] = 1.0, 2.0
+    assert ladder_overall(results, refs)["median_of_cpu_ratios"] == (1.0 / 0.5 + 2.0) / 2
+    assert ladder_rows(results, refs)[0]["cpu_ratio_of_medians"] == 1.5 / 0.75

@@ -48,8 +48,6 @@ import os
 from types import ModuleType
 from typing import Any
 
-import numpy as np
-
 from planner.costs import Packing
 from planner.grid import Grid
 
@@ -112,12 +110,6 @@ def conflicts() -> Any:
     if _conflicts is None:
         raise ImportError("the compiled conflict scan (planner._kernel._conflicts) is not built")
     return _conflicts
-
-
-def tiers(packing: Packing) -> tuple[np.ndarray, np.ndarray]:
-    """Per-cell step costs as packed tiers, highest first: ``(move, wait)``, int64 arrays
-    of shape ``(cells, width)`` (the hidden action count last, when the packing has it)."""
-    return packing.tiers
 
 
 def graph(grid: Grid, packing: Packing) -> Any | None:
