@@ -15,6 +15,7 @@ Example
 from __future__ import annotations
 
 import functools
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -128,6 +129,26 @@ class Grid:
     def xy(self, cell: int) -> XY:
         y, x = divmod(int(cell), self.width)
         return (x, y)
+
+    def step_distances(self, target: int, banned: int = -1) -> list[int]:
+        """Number of moves from every cell to ``target`` (-1: unreachable), the edge
+        between ``banned`` and ``target`` cut (breadth first; the Python reference of
+        :func:`planner._kernel.step_distances`).
+
+        >>> Grid.from_strings(["...", "..."]).step_distances(0, banned=1)
+        [0, 3, 4, 1, 2, 3]
+        """
+        nbrs = self.neighbors
+        d = [-1] * len(nbrs)
+        d[target] = 0
+        queue = deque([target])
+        while queue:
+            u = queue.popleft()
+            for w in nbrs[u]:
+                if d[w] < 0 and not (u == target and w == banned):
+                    d[w] = d[u] + 1
+                    queue.append(w)
+        return d
 
     def adjacent(self, a: int, b: int) -> bool:
         """True when ``b`` is ``a`` (a wait) or one of its 4 neighbours."""

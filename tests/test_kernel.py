@@ -215,6 +215,18 @@ def test_kernel_graph_has_the_grids_neighbours(world):
     assert _kernel.extension().neighbors(env._kgraph) == grid.neighbors
 
 
+@needs_kernel
+@settings(max_examples=100, deadline=None)
+@given(st.one_of(worlds(), worlds(uniform=True)), st.data())
+def test_kernel_step_distances_are_the_breadth_first_ones(world, data):
+    grid = world[0]
+    target = data.draw(st.integers(0, grid.size - 1))  # blocked targets too
+    banned = data.draw(st.sampled_from([-1, *grid.neighbors[target], target]))
+    got = _kernel.extension().steps(grid.passable, grid.width, target, banned)
+    assert got == grid.step_distances(target, banned)
+    assert _kernel.step_distances(grid, target, banned) == got
+
+
 def _tiers(env: LowLevelEnv, packed: int) -> tuple[int, ...]:
     bits, mask = env.packing.bits, (1 << env.packing.bits) - 1
     return tuple((packed >> (bits * i)) & mask for i in reversed(range(env.packing.width)))

@@ -128,6 +128,15 @@ def graph(grid: Grid, packing: Packing) -> Any | None:
     return ext.graph(grid.passable, grid.width, move, wait, packing.width)
 
 
+def step_distances(grid: Grid, target: int, banned: int = -1) -> list[int]:
+    """:meth:`planner.grid.Grid.step_distances` (moves to ``target``, the edge
+    ``banned``-``target`` cut), in C when the kernel is enabled; the same list."""
+    if ENABLED:
+        assert _ext is not None
+        return _ext.steps(grid.passable, grid.width, target, banned)  # type: ignore[no-any-return]
+    return grid.step_distances(target, banned)
+
+
 def pack(packing: Packing, words: tuple[int, ...]) -> int:
     """The packed integer of a cost given as tiers, highest first (``Packing``'s layout)."""
     out = 0

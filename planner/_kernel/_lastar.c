@@ -230,6 +230,68 @@ e1:
     return NULL;
 }
 
+/* steps(passable: bool[rows * cols], cols, target, banned) -> list: the number of moves
+   from every cell to target (-1: unreachable), the edge banned-target cut; what
+   planner.grid.Grid.step_distances returns */
+static PyObject *k_steps(PyObject *self, PyObject *args) {
+    PyObject *o_free;
+    int cols, target, banned;
+    if (!PyArg_ParseTuple(args, "Oiii", &o_free, &cols, &target, &banned)) return NULL;
+    Py_buffer b;
+    if (read_buffer(o_free, &b, 1, "passable") < 0) return NULL;
+    const Py_ssize_t size = b.len;
+    const unsigned char *free_ = (const unsigned char *)b.buf;
+    if (cols < 1 || size < 1 || size % cols != 0 || size > INT32_MAX || target < 0 ||
+        target >= size) {
+        PyBuffer_Release(&b);
+        PyErr_SetString(PyExc_ValueError, "steps: target outside the grid");
+        return NULL;
+    }
+    const int rows = (int)(size / cols);
+    int *d = (int *)malloc(size * sizeof(int));
+    int *queue = (int *)malloc(size * sizeof(int));
+    PyObject *out = NULL;
+    if (!d || !queue) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t c = 0; c < size; c++) d[c] = -1;
+    int head = 0, tail = 0;
+    d[target] = 0;
+    queue[tail++] = target;
+    while (head < tail) {
+        const int u = queue[head++];
+        if (!free_[u]) continue; /* a blocked cell has no neighbours */
+        const int x = u % cols, y = u / cols;
+        int nb[4], n = 0;
+        if (x + 1 < cols) nb[n++] = u + 1;
+        if (x > 0) nb[n++] = u - 1;
+        if (y + 1 < rows) nb[n++] = u + cols;
+        if (y > 0) nb[n++] = u - cols;
+        for (int k = 0; k < n; k++) {
+            const int w = nb[k];
+            if (!free_[w] || d[w] >= 0 || (u == target && w == banned)) continue;
+            d[w] = d[u] + 1;
+            queue[tail++] = w;
+        }
+    }
+    out = PyList_New(size);
+    if (!out) goto done;
+    for (Py_ssize_t c = 0; c < size; c++) {
+        PyObject *x = PyLong_FromLong(d[c]);
+        if (!x) {
+            Py_CLEAR(out);
+            goto done;
+        }
+        PyList_SET_ITEM(out, c, x);
+    }
+done:
+    free(d);
+    free(queue);
+    PyBuffer_Release(&b);
+    return out;
+}
+
 /* neighbors(graph) -> tuple of per-cell neighbour tuples (what Grid.neighbors holds); for
    tests */
 static PyObject *k_neighbors(PyObject *self, PyObject *cap) {
@@ -1039,6 +1101,7 @@ done:
 static PyMethodDef methods[] = {
     {"graph", k_graph, METH_VARARGS, "graph(passable, cols, move, wait, width) -> capsule"},
     {"neighbors", k_neighbors, METH_O, "neighbors(graph) -> per-cell neighbour tuples"},
+    {"steps", k_steps, METH_VARARGS, "steps(passable, cols, target, banned) -> moves to target"},
     {"table", k_table, METH_VARARGS, "table(graph, goal, relaxed) -> capsule"},
     {"heuristic", k_heuristic, METH_O, "heuristic(table) -> per-cell cost-to-go tiers"},
     {"least_step", k_least_step, METH_O, "least_step(table) -> tiers of the least step"},

@@ -45,8 +45,7 @@ robot through.
 
 from __future__ import annotations
 
-from collections import deque
-
+from planner import _kernel
 from planner.constraints import Constraint, Kind
 from planner.grid import Grid
 
@@ -57,6 +56,7 @@ class CorridorIndex:
     """The corridors of a grid and cached step distances to their ends."""
 
     def __init__(self, grid: Grid) -> None:
+        self.grid = grid
         self.nbrs = grid.neighbors
         self._chain: dict[int, tuple[int, ...] | None] = {}
         self._dist: dict[tuple[int, int], list[int]] = {}
@@ -86,17 +86,8 @@ class CorridorIndex:
         """Step distance from every cell to ``target``, the edge ``banned``-``target`` cut."""
         key = (target, banned)
         d = self._dist.get(key)
-        if d is None:
-            d = [-1] * len(self.nbrs)
-            d[target] = 0
-            queue = deque([target])
-            while queue:
-                u = queue.popleft()
-                for w in self.nbrs[u]:
-                    if d[w] < 0 and not (u == target and w == banned):
-                        d[w] = d[u] + 1
-                        queue.append(w)
-            self._dist[key] = d
+        if d is None:  # breadth first, in the compiled kernel when it is on
+            d = self._dist[key] = _kernel.step_distances(self.grid, target, banned)
         return d
 
     def split(
