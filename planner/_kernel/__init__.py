@@ -133,7 +133,7 @@ def step_distances(grid: Grid, target: int, banned: int = -1) -> list[int]:
     ``banned``-``target`` cut), in C when the kernel is enabled; the same list."""
     if ENABLED:
         assert _ext is not None
-        return _ext.steps(grid.passable, grid.width, target, banned)  # type: ignore[no-any-return]
+        return _ext.steps(grid.passable, grid.width, target, banned)
     return grid.step_distances(target, banned)
 
 
