@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner import CostModel, Grid, InvalidProblem, Objective
@@ -12,6 +12,7 @@ from planner.budget import Budget, BudgetExceeded
 from planner.constraints import AgentConstraints, Constraint, Kind
 from planner.costs import Packing
 from planner.lastar import LowLevelEnv, plan_single
+from tests.test_kernel import worlds
 
 
 def _cm(n: int, vmax: int = 9) -> CostModel:
@@ -98,3 +99,23 @@ def test_budget_stops_the_search():
     env = LowLevelEnv(g, CostModel.unit(g).order())
     with pytest.raises(BudgetExceeded):
         plan_single(env, 0, g.size - 1, budget=Budget(max_expansions=10))
+
+
+@settings(max_examples=100, deadline=None)
+@given(worlds())
+def test_packed_steps_are_the_packed_cost_vectors(world):
+    """Each cell's packed step (whole int64 arrays or Python integers, whichever the
+    packing takes) is :meth:`Packing.pack` of its cost vector with one action, and
+    ``Packing.tiers`` holds the same vector, in rank order (the action count last)."""
+    grid, cm, order, _ = world
+    pk = Packing(cm, order)
+    assert pk.hidden_time == (
+        not any(min(cm.move[i]) > 0 and min(cm.wait[i]) > 0 for i in range(cm.n))
+    )
+    move, wait = pk.tiers
+    for c in range(grid.size):
+        for packed, table, tiers in ((pk.move, cm.move, move), (pk.wait, cm.wait, wait)):
+            vec = [table[i][c] for i in range(cm.n)]
+            assert packed[c] == pk.pack(vec, actions=1)
+            want = [vec[i] for i in order.ranks] + ([1] if pk.hidden_time else [])
+            assert tiers[c].tolist() == want
