@@ -41,6 +41,37 @@ inside can only move along it), that neither robot starts in it, and the distanc
 maximality is never used, and the cut chain is part of a corridor. ``B`` then reads "``b``
 is not at its goal ``c'_1`` in ``[0, ...]``": ``b`` arrives there late, with the other
 robot through.
+
+Doors (``LcbsConfig.door_corridor``). Two robots passing a one-cell door between rooms in
+opposite directions meet on the room cells on either side of it at least as often as in
+the door itself, and there the rule above does not apply: the conflict is in no corridor,
+so each split delays one robot by one step and the tree grows with the wait. With doors,
+the split is taken on the *extended* chain ``x_1, c_1 .. c_k, x_2`` (``K = k + 2`` cells:
+the corridor with the two cells outside it next to its ends, which may have any number of
+neighbours), found from the conflict's cells or from a corridor cell next to one of them
+that both current paths visit, with the same formulas on the extended chain: ``A``: ``a``
+is not at ``x_2`` in ``[0, min(t'_a - 1, t_b + K - 1)]``, ``t'_a`` its distance to ``x_2``
+with the edge ``c_k``-``x_2`` cut, ``t_b`` ``b``'s distance to ``x_1``; ``B`` likewise.
+
+Soundness of the extended split (the proof above, with only the *interior* ``c_1 .. c_k``
+of degree 2; neither robot starts in the interior, which is checked). If ``A`` fails,
+``a``'s first arrival ``tau_a`` at ``x_2`` is before ``t'_a``, so its last step came from
+``c_k`` (a first arrival uses no edge at ``x_2`` before, so one from elsewhere takes at
+least ``t'_a``). Before that, ``a`` was in the interior since its last visit to ``x_1``
+at ``s_a - 1`` (the interior's only exits are ``x_1`` and ``x_2``, and ``a`` started
+outside it): on ``[s_a - 1, tau_a]`` its position along the extended chain (``x_1`` = 1
+.. ``x_2`` = ``K``) is defined and moves by at most one per step, from 1 to ``K``.
+Likewise ``b`` on ``[s_b - 1, tau_b]`` from ``K`` to 1. On the overlap of the two
+intervals ``pos_a - pos_b`` starts ``<= 0`` (the later one is at its entry end) and ends
+``>= 0`` (the earlier one to leave is at its exit end), so a conflict-free pair has
+disjoint intervals. If ``tau_a < s_b - 1``, ``b`` walks from ``x_2`` to ``x_1`` after
+``tau_a``: ``tau_b >= tau_a + K >= t_a + K``, against ``B``'s failure (``tau_b <= t_a + K
+- 1``; ``t_a``: ``a``'s distance to ``x_2``); otherwise ``tau_a >= t_b + K``, against
+``A``'s. So every conflict-free plan satisfies ``A`` or ``B``: the split loses no
+solution whatever the costs, their order or zero-cost tiers (times and cells only). The
+end cells' other neighbours never enter the argument, which is why the conflict may lie
+on them. The cut chains of corridor-target keep an interior inside the extended chain's,
+so the cut holds here too. Both children exclude the current paths (checked).
 """
 
 from __future__ import annotations
@@ -107,6 +138,7 @@ class CorridorIndex:
         starts: tuple[int, int],
         paths: tuple[tuple[int, ...], tuple[int, ...]],
         goals: tuple[int, int] | None = None,
+        doors: bool = False,
     ) -> tuple[Side, Side] | None:
         """The corridor split of a conflict of ``a`` and ``b`` at ``cells``, or ``None``.
 
@@ -114,15 +146,22 @@ class CorridorIndex:
         ``paths`` and ``goals`` are ``a``'s and ``b``'s. ``None`` when no corridor holds
         the conflict, a robot starts inside it, or the current paths do not violate both
         sides. With ``goals``, a robot whose goal lies in the corridor ends its crossing
-        there (corridor-target, module docstring).
+        there (corridor-target, module docstring). With ``doors``, the split is on the
+        extended chain, and also for a conflict next to a corridor (*Doors*).
         """
         chain = None
         for v in cells:
             chain = self.chain(v)
             if chain is not None:
                 break
+        if chain is None and doors:  # a corridor next to the conflict (module docstring)
+            chain, cells = self.door(cells, paths)
         if chain is None or starts[0] in chain or starts[1] in chain:
             return None
+        if doors:  # with its two end cells: ``x_1, c_1 .. c_k, x_2``
+            chain = self.extended(chain)
+            if chain is None:
+                return None
         for ra, rb in ((a, b), (b, a)):
             ia, ib = (0, 1) if ra == a else (1, 0)
             sub: tuple[int, ...] | None = chain
@@ -134,6 +173,31 @@ class CorridorIndex:
             if sides is not None:
                 return sides if ra == a else (sides[1], sides[0])
         return None
+
+    def door(
+        self, cells: tuple[int, ...], paths: tuple[tuple[int, ...], tuple[int, ...]]
+    ) -> tuple[tuple[int, ...] | None, tuple[int, ...]]:
+        """A corridor next to ``cells`` that both paths pass, and its cells next to them
+        (``(None, cells)``: none)."""
+        on = set(paths[0]) & set(paths[1])
+        for v in cells:
+            for w in self.nbrs[v]:
+                if w in on:
+                    chain = self.chain(w)
+                    if chain is not None:
+                        return chain, (w,)
+        return None, cells
+
+    def extended(self, chain: tuple[int, ...]) -> tuple[int, ...] | None:
+        """``(x_1, c_1 .. c_k, x_2)``: ``chain`` with the cells outside it next to its ends
+        (``None`` when those are one cell: the chain closes a loop)."""
+        nbrs = self.nbrs
+        if len(chain) == 1:
+            x1, x2 = nbrs[chain[0]]
+        else:
+            x1 = next(w for w in nbrs[chain[0]] if w != chain[1])
+            x2 = next(w for w in nbrs[chain[-1]] if w != chain[-2])
+        return None if x1 == x2 else (x1, *chain, x2)
 
     def _split(
         self,

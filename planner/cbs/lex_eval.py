@@ -191,6 +191,7 @@ def classify(s: LexSearch, node: CTNode, c: Conflict) -> Eval | None:
             (starts[c.a], starts[c.b]),
             (node.paths[c.a], node.paths[c.b]),
             (s.low.goals[c.a], s.low.goals[c.b]),
+            cfg.door_corridor,
         )
         if cor is not None:
             r = eval_split(s, node, c, cor, corridor=True)

@@ -101,6 +101,9 @@ class LcbsConfig:
     #: corridor reasoning (range-like vertex constraints, Li et al. ICAPS 2020; see
     #: planner.cbs.corridor)
     corridor: bool = True
+    #: the corridor split also for a conflict next to a corridor that both robots pass
+    #: (a one-cell door between rooms; planner.cbs.corridor, *Doors*)
+    door_corridor: bool = False
     #: cost corridors (planner.cbs.cost_corridor): the corridor split on lanes made by
     #: costs, with a third child for the plans that leave the lane at a price. Off: on
     #: salp 35 (coral-sensitive) it tripled the CT nodes (its third child is searched
@@ -177,6 +180,7 @@ class LcbsConfig:
             pairwise=False,
             rectangle=False,
             corridor=False,
+            door_corridor=False,
             cost_corridor=False,
             disjoint=False,
             mdd_cardinality=False,
