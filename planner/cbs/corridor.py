@@ -52,6 +52,9 @@ neighbours), found from the conflict's cells or from a corridor cell next to one
 that both current paths visit, with the same formulas on the extended chain: ``A``: ``a``
 is not at ``x_2`` in ``[0, min(t'_a - 1, t_b + K - 1)]``, ``t'_a`` its distance to ``x_2``
 with the edge ``c_k``-``x_2`` cut, ``t_b`` ``b``'s distance to ``x_1``; ``B`` likewise.
+Where that split does not exclude both current paths and the conflict lies in the
+corridor, the split on the corridor itself is tried next, so doors never lose a corridor
+split the plain rule takes.
 
 Soundness of the extended split (the proof above, with only the *interior* ``c_1 .. c_k``
 of degree 2; neither robot starts in the interior, which is checked). If ``A`` fails,
@@ -154,24 +157,27 @@ class CorridorIndex:
             chain = self.chain(v)
             if chain is not None:
                 break
-        if chain is None and doors:  # a corridor next to the conflict (module docstring)
+        inside = chain is not None
+        if not inside and doors:  # a corridor next to the conflict (module docstring)
             chain, cells = self.door(cells, paths)
         if chain is None or starts[0] in chain or starts[1] in chain:
             return None
-        if doors:  # with its two end cells: ``x_1, c_1 .. c_k, x_2``
-            chain = self.extended(chain)
-            if chain is None:
-                return None
-        for ra, rb in ((a, b), (b, a)):
-            ia, ib = (0, 1) if ra == a else (1, 0)
-            sub: tuple[int, ...] | None = chain
-            if goals is not None:  # corridor-target: cut the chain at goals inside it
-                sub = _cut(chain, goals[ia], goals[ib], cells)
-            if sub is None:
-                continue
-            sides = self._split(ra, rb, sub, (starts[ia], starts[ib]), (paths[ia], paths[ib]))
-            if sides is not None:
-                return sides if ra == a else (sides[1], sides[0])
+        chains: list[tuple[int, ...]] = []
+        if doors:  # with its two end cells first: ``x_1, c_1 .. c_k, x_2``
+            ext = self.extended(chain)
+            chains += [] if ext is None else [ext]
+        chains += [chain] if inside else []
+        for ch in chains:
+            for ra, rb in ((a, b), (b, a)):
+                ia, ib = (0, 1) if ra == a else (1, 0)
+                sub: tuple[int, ...] | None = ch
+                if goals is not None:  # corridor-target: cut the chain at goals inside it
+                    sub = _cut(ch, goals[ia], goals[ib], cells)
+                if sub is None:
+                    continue
+                sides = self._split(ra, rb, sub, (starts[ia], starts[ib]), (paths[ia], paths[ib]))
+                if sides is not None:
+                    return sides if ra == a else (sides[1], sides[0])
         return None
 
     def door(
