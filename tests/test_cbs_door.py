@@ -110,3 +110,20 @@ def test_door_rule_changes_the_tree_on_enough_draws():
     probe()
     print(f"door rule changed the tree on {sum(hits)} of {len(hits)} draws")
     assert sum(hits) >= len(hits) // 4, (sum(hits), len(hits))
+
+
+def test_steps_equals_the_distance_table_capped():
+    """The A* step count the split uses is the BFS table's, and ``min`` with a cap."""
+    g = Grid.from_strings(["..@...", ".@..@.", "...@..", "@.....", "..@.@."])
+    cells = [c for c in range(g.size) if g.is_free(g.xy(c))]
+    for target in cells:
+        for banned in (-1, *g.neighbors[target]):
+            for cap in (3, 1 << 30):
+                idx = CorridorIndex(g)  # fresh: no full table to read from
+                table = CorridorIndex(g).distance(target, banned)
+                for source in cells:
+                    d = table[source]
+                    want = (d if d < cap else cap) if d >= 0 else -1
+                    got = idx.steps(source, target, banned, cap)
+                    # unreachable beyond the cap reads as the cap (both mean "not below it")
+                    assert got == want or (d < 0 and got == cap), (source, target, banned)

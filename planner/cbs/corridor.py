@@ -79,6 +79,7 @@ so the cut holds here too. Both children exclude the current paths (checked).
 
 from __future__ import annotations
 
+import heapq
 from collections import deque
 
 from planner.constraints import Constraint, Kind
@@ -92,8 +93,58 @@ class CorridorIndex:
 
     def __init__(self, grid: Grid) -> None:
         self.nbrs = grid.neighbors
+        self.width = grid.width
         self._chain: dict[int, tuple[int, ...] | None] = {}
         self._dist: dict[tuple[int, int], list[int]] = {}
+        #: (source, target, banned, cap) -> :meth:`steps`
+        self._steps: dict[tuple[int, int, int, int], int] = {}
+
+    def steps(self, source: int, target: int, banned: int = -1, cap: int = 1 << 30) -> int:
+        """:meth:`distance` from ``source`` alone (``-1``: unreachable): the full table
+        where it is already known, else an A* search from ``source`` to ``target``. With
+        ``cap``: ``min(distance, cap)`` (the search stops there; unreachable stays ``-1``
+        only when found below ``cap``).
+
+        >>> idx = CorridorIndex(Grid.from_strings(["...", ".@.", "..."]))
+        >>> idx.steps(0, 8), idx.steps(0, 1, 0), idx.steps(0, 1, 2), idx.distance(1, 0)[0]
+        (4, 7, 1, 7)
+        """
+        d = self._dist.get((target, banned))
+        if d is not None:
+            return d[source] if d[source] < cap else cap
+        key = (source, target, banned, cap)
+        hit = self._steps.get(key)
+        if hit is not None:
+            return hit
+        # A* from ``source`` under the Manhattan distance (consistent: steps are exact)
+        w = self.width
+        tx, ty = target % w, target // w
+
+        def h(v: int) -> int:
+            return abs(v % w - tx) + abs(v // w - ty)
+
+        g = {source: 0}
+        heap = [(h(source), source)]
+        out = -1
+        while heap:
+            f, u = heapq.heappop(heap)
+            gu = g[u]
+            if f > gu + h(u):
+                continue  # a stale entry
+            if f >= cap:
+                out = cap  # every path left is at least that long
+                break
+            if u == target:
+                out = gu
+                break
+            for v in self.nbrs[u]:
+                if v == target and u == banned:
+                    continue
+                if gu + 1 < g.get(v, 1 << 30):
+                    g[v] = gu + 1
+                    heapq.heappush(heap, (gu + 1 + h(v), v))
+        self._steps[key] = out
+        return out
 
     def chain(self, v: int) -> tuple[int, ...] | None:
         """The corridor ``(c_1 .. c_k)`` through ``v`` (``None``: ``v`` is in none)."""
@@ -185,13 +236,11 @@ class CorridorIndex:
     ) -> tuple[tuple[int, ...] | None, tuple[int, ...]]:
         """A corridor next to ``cells`` that both paths pass, and its cells next to them
         (``(None, cells)``: none)."""
-        on = set(paths[0]) & set(paths[1])
         for v in cells:
             for w in self.nbrs[v]:
-                if w in on:
-                    chain = self.chain(w)
-                    if chain is not None:
-                        return chain, (w,)
+                chain = self.chain(w)
+                if chain is not None and w in paths[0] and w in paths[1]:
+                    return chain, (w,)
         return None, cells
 
     def extended(self, chain: tuple[int, ...]) -> tuple[int, ...] | None:
@@ -226,12 +275,18 @@ class CorridorIndex:
         end_a, in_a, end_b, in_b = ck, inner_k, c1, inner_1
         if end_a not in paths[0] or end_b not in paths[1]:
             return None  # a current path never at its end: that side excludes nothing
-        ta = self.distance(end_a)[starts[0]]
-        tb = self.distance(end_b)[starts[1]]
+        fa, fb = paths[0].index(end_a), paths[1].index(end_b)
+        if fa > fb + k - 1 or fb > fa + k - 1:
+            # a side needs its robot at its end by the other's distance (at most its path's
+            # first arrival) + k - 1: one of them is not, so no split (and no distances)
+            return None
+        ta = self.steps(starts[0], end_a)
+        tb = self.steps(starts[1], end_b)
         if ta < 0 or tb < 0:
             return None
-        ta2 = self.distance(end_a, in_a)[starts[0]]
-        tb2 = self.distance(end_b, in_b)[starts[1]]
+        # the detours only matter below the other's distance + k (then ``min`` takes that)
+        ta2 = self.steps(starts[0], end_a, in_a, tb + k)
+        tb2 = self.steps(starts[1], end_b, in_b, ta + k)
         # an unreachable detour (-1) bounds nothing: the range is then t + k - 1
         hi_a = tb + k - 1 if ta2 < 0 else min(ta2 - 1, tb + k - 1)
         hi_b = ta + k - 1 if tb2 < 0 else min(tb2 - 1, ta + k - 1)
