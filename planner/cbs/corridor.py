@@ -280,6 +280,10 @@ class CorridorIndex:
             # a side needs its robot at its end by the other's distance (at most its path's
             # first arrival) + k - 1: one of them is not, so no split (and no distances)
             return None
+        if not fa or not fb or paths[0][fa - 1] != in_a or paths[1][fb - 1] != in_b:
+            # a side needs its robot's first arrival before its detour's distance, so
+            # entered from inside (a first arrival from elsewhere takes the detour)
+            return None
         ta = self.steps(starts[0], end_a)
         tb = self.steps(starts[1], end_b)
         if ta < 0 or tb < 0:
