@@ -141,6 +141,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "relaxed": {"conflict_rank": ConflictRank.RELAXED},
     "first-conflict": {"max_evaluated": 1, "heuristic": False, "pairwise": False},
     "no-corridor": {"corridor": False},
+    "no-door": {"door_corridor": False},
     # WDG's cover instead of the matching (planner.cbs.wdg; off by default, see
     # docs/benchmarks.md)
     "wdg": {"wdg": True},

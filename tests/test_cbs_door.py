@@ -17,6 +17,7 @@ from tests.test_cbs_corridor import _layered
 
 LIMIT = 120.0
 DOORS = replace(LcbsConfig(), door_corridor=True)
+PLAIN_CORRIDOR = replace(LcbsConfig(), door_corridor=False)
 
 #: two 3x3 rooms joined by a one-cell door at (3, 1)
 ROOMS = ["...@...", ".......", "...@..."]
@@ -103,7 +104,7 @@ def test_door_rule_changes_the_tree_on_enough_draws():
         problem, order = inst
         on = LexSearch(problem, order, LIMIT, None, DOORS)
         on.run()
-        off = LexSearch(problem, order, LIMIT, None, LcbsConfig())
+        off = LexSearch(problem, order, LIMIT, None, PLAIN_CORRIDOR)
         off.run()
         hits.append(on.corridor_splits > off.corridor_splits)
 

@@ -101,9 +101,11 @@ class LcbsConfig:
     #: corridor reasoning (range-like vertex constraints, Li et al. ICAPS 2020; see
     #: planner.cbs.corridor)
     corridor: bool = True
-    #: the corridor split also for a conflict next to a corridor that both robots pass
-    #: (a one-cell door between rooms; planner.cbs.corridor, *Doors*)
-    door_corridor: bool = False
+    #: the corridor split on the corridor with its two end cells, also for a conflict
+    #: next to a corridor that both robots pass (a one-cell door between rooms;
+    #: planner.cbs.corridor, *Doors*; measured in docs/benchmarks.md, "Generalised
+    #: rectangles (door)")
+    door_corridor: bool = True
     #: cost corridors (planner.cbs.cost_corridor): the corridor split on lanes made by
     #: costs, with a third child for the plans that leave the lane at a price. Off: on
     #: salp 35 (coral-sensitive) it tripled the CT nodes (its third child is searched
