@@ -41,9 +41,46 @@ inside can only move along it), that neither robot starts in it, and the distanc
 maximality is never used, and the cut chain is part of a corridor. ``B`` then reads "``b``
 is not at its goal ``c'_1`` in ``[0, ...]``": ``b`` arrives there late, with the other
 robot through.
+
+Doors (``LcbsConfig.door_corridor``). Two robots passing a one-cell door between rooms in
+opposite directions meet on the room cells on either side of it at least as often as in
+the door itself, and there the rule above does not apply: the conflict is in no corridor,
+so each split delays one robot by one step and the tree grows with the wait. With doors,
+the split is taken on the *extended* chain ``x_1, c_1 .. c_k, x_2`` (``K = k + 2`` cells:
+the corridor with the two cells outside it next to its ends, which may have any number of
+neighbours), found from the conflict's cells or from a corridor cell next to one of them
+that both current paths visit, with the same formulas on the extended chain: ``A``: ``a``
+is not at ``x_2`` in ``[0, min(t'_a - 1, t_b + K - 1)]``, ``t'_a`` its distance to ``x_2``
+with the edge ``c_k``-``x_2`` cut, ``t_b`` ``b``'s distance to ``x_1``; ``B`` likewise.
+Where that split does not exclude both current paths and the conflict lies in the
+corridor, the split on the corridor itself is tried next, so doors never lose a corridor
+split the plain rule takes.
+
+Soundness of the extended split (the proof above, with only the *interior* ``c_1 .. c_k``
+of degree 2; neither robot starts in the interior, which is checked). If ``A`` fails,
+``a``'s first arrival ``tau_a`` at ``x_2`` is before ``t'_a``, so its last step came from
+``c_k`` (a first arrival uses no edge at ``x_2`` before, so one from elsewhere takes at
+least ``t'_a``). Before that, ``a`` was in the interior since its last visit to ``x_1``
+at ``s_a - 1`` (the interior's only exits are ``x_1`` and ``x_2``, and ``a`` started
+outside it): on ``[s_a - 1, tau_a]`` its position along the extended chain (``x_1`` = 1
+.. ``x_2`` = ``K``) is defined and moves by at most one per step, from 1 to ``K``.
+Likewise ``b`` on ``[s_b - 1, tau_b]`` from ``K`` to 1. On the overlap of the two
+intervals ``pos_a - pos_b`` starts ``<= 0`` (the later one is at its entry end) and ends
+``>= 0`` (the earlier one to leave is at its exit end), so a conflict-free pair has
+disjoint intervals. If ``tau_a < s_b - 1``, ``b`` walks from ``x_2`` to ``x_1`` after
+``tau_a``: ``tau_b >= tau_a + K >= t_a + K``, against ``B``'s failure (``tau_b <= t_a + K
+- 1``; ``t_a``: ``a``'s distance to ``x_2``); otherwise ``tau_a >= t_b + K``, against
+``A``'s. So every conflict-free plan satisfies ``A`` or ``B``: the split loses no
+solution whatever the costs, their order or zero-cost tiers (times and cells only). The
+end cells' other neighbours never enter the argument, which is why the conflict may lie
+on them. The cut chains of corridor-target keep an interior inside the extended chain's,
+so the cut holds here too. Both children exclude the current paths (checked).
 """
 
 from __future__ import annotations
+
+import heapq
+from collections import deque
 
 from planner import _kernel
 from planner.constraints import Constraint, Kind
@@ -58,8 +95,58 @@ class CorridorIndex:
     def __init__(self, grid: Grid) -> None:
         self.grid = grid
         self.nbrs = grid.neighbors
+        self.width = grid.width
         self._chain: dict[int, tuple[int, ...] | None] = {}
         self._dist: dict[tuple[int, int], list[int]] = {}
+        #: (source, target, banned, cap) -> :meth:`steps`
+        self._steps: dict[tuple[int, int, int, int], int] = {}
+
+    def steps(self, source: int, target: int, banned: int = -1, cap: int = 1 << 30) -> int:
+        """:meth:`distance` from ``source`` alone (``-1``: unreachable): the full table
+        where it is already known, else an A* search from ``source`` to ``target``. With
+        ``cap``: ``min(distance, cap)`` (the search stops there; unreachable stays ``-1``
+        only when found below ``cap``).
+
+        >>> idx = CorridorIndex(Grid.from_strings(["...", ".@.", "..."]))
+        >>> idx.steps(0, 8), idx.steps(0, 1, 0), idx.steps(0, 1, 2), idx.distance(1, 0)[0]
+        (4, 7, 1, 7)
+        """
+        d = self._dist.get((target, banned))
+        if d is not None:
+            return d[source] if d[source] < cap else cap
+        key = (source, target, banned, cap)
+        hit = self._steps.get(key)
+        if hit is not None:
+            return hit
+        # A* from ``source`` under the Manhattan distance (consistent: steps are exact)
+        w = self.width
+        tx, ty = target % w, target // w
+
+        def h(v: int) -> int:
+            return abs(v % w - tx) + abs(v // w - ty)
+
+        g = {source: 0}
+        heap = [(h(source), source)]
+        out = -1
+        while heap:
+            f, u = heapq.heappop(heap)
+            gu = g[u]
+            if f > gu + h(u):
+                continue  # a stale entry
+            if f >= cap:
+                out = cap  # every path left is at least that long
+                break
+            if u == target:
+                out = gu
+                break
+            for v in self.nbrs[u]:
+                if v == target and u == banned:
+                    continue
+                if gu + 1 < g.get(v, 1 << 30):
+                    g[v] = gu + 1
+                    heapq.heappush(heap, (gu + 1 + h(v), v))
+        self._steps[key] = out
+        return out
 
     def chain(self, v: int) -> tuple[int, ...] | None:
         """The corridor ``(c_1 .. c_k)`` through ``v`` (``None``: ``v`` is in none)."""
@@ -98,6 +185,7 @@ class CorridorIndex:
         starts: tuple[int, int],
         paths: tuple[tuple[int, ...], tuple[int, ...]],
         goals: tuple[int, int] | None = None,
+        doors: bool = False,
     ) -> tuple[Side, Side] | None:
         """The corridor split of a conflict of ``a`` and ``b`` at ``cells``, or ``None``.
 
@@ -105,26 +193,59 @@ class CorridorIndex:
         ``paths`` and ``goals`` are ``a``'s and ``b``'s. ``None`` when no corridor holds
         the conflict, a robot starts inside it, or the current paths do not violate both
         sides. With ``goals``, a robot whose goal lies in the corridor ends its crossing
-        there (corridor-target, module docstring).
+        there (corridor-target, module docstring). With ``doors``, the split is on the
+        extended chain, and also for a conflict next to a corridor (*Doors*).
         """
         chain = None
         for v in cells:
             chain = self.chain(v)
             if chain is not None:
                 break
+        inside = chain is not None
+        if not inside and doors:  # a corridor next to the conflict (module docstring)
+            chain, cells = self.door(cells, paths)
         if chain is None or starts[0] in chain or starts[1] in chain:
             return None
-        for ra, rb in ((a, b), (b, a)):
-            ia, ib = (0, 1) if ra == a else (1, 0)
-            sub: tuple[int, ...] | None = chain
-            if goals is not None:  # corridor-target: cut the chain at goals inside it
-                sub = _cut(chain, goals[ia], goals[ib], cells)
-            if sub is None:
-                continue
-            sides = self._split(ra, rb, sub, (starts[ia], starts[ib]), (paths[ia], paths[ib]))
-            if sides is not None:
-                return sides if ra == a else (sides[1], sides[0])
+        chains: list[tuple[int, ...]] = []
+        if doors:  # with its two end cells first: ``x_1, c_1 .. c_k, x_2``
+            ext = self.extended(chain)
+            chains += [] if ext is None else [ext]
+        chains += [chain] if inside else []
+        for ch in chains:
+            for ra, rb in ((a, b), (b, a)):
+                ia, ib = (0, 1) if ra == a else (1, 0)
+                sub: tuple[int, ...] | None = ch
+                if goals is not None:  # corridor-target: cut the chain at goals inside it
+                    sub = _cut(ch, goals[ia], goals[ib], cells)
+                if sub is None:
+                    continue
+                sides = self._split(ra, rb, sub, (starts[ia], starts[ib]), (paths[ia], paths[ib]))
+                if sides is not None:
+                    return sides if ra == a else (sides[1], sides[0])
         return None
+
+    def door(
+        self, cells: tuple[int, ...], paths: tuple[tuple[int, ...], tuple[int, ...]]
+    ) -> tuple[tuple[int, ...] | None, tuple[int, ...]]:
+        """A corridor next to ``cells`` that both paths pass, and its cells next to them
+        (``(None, cells)``: none)."""
+        for v in cells:
+            for w in self.nbrs[v]:
+                chain = self.chain(w)
+                if chain is not None and w in paths[0] and w in paths[1]:
+                    return chain, (w,)
+        return None, cells
+
+    def extended(self, chain: tuple[int, ...]) -> tuple[int, ...] | None:
+        """``(x_1, c_1 .. c_k, x_2)``: ``chain`` with the cells outside it next to its ends
+        (``None`` when those are one cell: the chain closes a loop)."""
+        nbrs = self.nbrs
+        if len(chain) == 1:
+            x1, x2 = nbrs[chain[0]]
+        else:
+            x1 = next(w for w in nbrs[chain[0]] if w != chain[1])
+            x2 = next(w for w in nbrs[chain[-1]] if w != chain[-2])
+        return None if x1 == x2 else (x1, *chain, x2)
 
     def _split(
         self,
@@ -147,12 +268,22 @@ class CorridorIndex:
         end_a, in_a, end_b, in_b = ck, inner_k, c1, inner_1
         if end_a not in paths[0] or end_b not in paths[1]:
             return None  # a current path never at its end: that side excludes nothing
-        ta = self.distance(end_a)[starts[0]]
-        tb = self.distance(end_b)[starts[1]]
+        fa, fb = paths[0].index(end_a), paths[1].index(end_b)
+        if fa > fb + k - 1 or fb > fa + k - 1:
+            # a side needs its robot at its end by the other's distance (at most its path's
+            # first arrival) + k - 1: one of them is not, so no split (and no distances)
+            return None
+        if not fa or not fb or paths[0][fa - 1] != in_a or paths[1][fb - 1] != in_b:
+            # a side needs its robot's first arrival before its detour's distance, so
+            # entered from inside (a first arrival from elsewhere takes the detour)
+            return None
+        ta = self.steps(starts[0], end_a)
+        tb = self.steps(starts[1], end_b)
         if ta < 0 or tb < 0:
             return None
-        ta2 = self.distance(end_a, in_a)[starts[0]]
-        tb2 = self.distance(end_b, in_b)[starts[1]]
+        # the detours only matter below the other's distance + k (then ``min`` takes that)
+        ta2 = self.steps(starts[0], end_a, in_a, tb + k)
+        tb2 = self.steps(starts[1], end_b, in_b, ta + k)
         # an unreachable detour (-1) bounds nothing: the range is then t + k - 1
         hi_a = tb + k - 1 if ta2 < 0 else min(ta2 - 1, tb + k - 1)
         hi_b = ta + k - 1 if tb2 < 0 else min(tb2 - 1, ta + k - 1)
