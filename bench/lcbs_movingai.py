@@ -146,6 +146,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "wdg": {"wdg": True},
     "no-disjoint": {"disjoint": False},
     "no-mutex": {"mutex": False},
+    # mo3b: the pairwise optima reused across nodes off; the whole-tree merges at 1024 splits
+    "no-pair-reuse": {"pairwise_reuse": False},
+    "tree-merge-1024": {"tree_merge_threshold": 1024},
     # the paper's plain LCBS (LcbsConfig.plain()): every technique off at once
     "plain": {f.name: getattr(LcbsConfig.plain(), f.name) for f in fields(LcbsConfig)},
 }

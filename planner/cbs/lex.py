@@ -25,6 +25,7 @@ from planner.cbs.lexconfig import ConflictRank, LcbsConfig, positive_lead, relax
 from planner.cbs.mdd import MddCache
 from planner.cbs.merge import SplitCount, drop_internal, merged_groups, merged_pairs
 from planner.cbs.node import ConsList, CTNode, push, relabel
+from planner.cbs.pairs import PairPlans
 from planner.cbs.result import plan_result
 from planner.cbs.team import TeamCheck, run_team
 from planner.cbs.tiers import pairwise_budget
@@ -64,6 +65,7 @@ class LexSearch(Solve):
         config: LcbsConfig,
         env: LowLevelEnv | None = None,
         init_cons: tuple[ConsList, ...] | None = None,
+        positive: bool | None = None,
     ) -> None:
         super().__init__(problem, order, time_limit, max_expansions)
         self.config = config
@@ -80,7 +82,9 @@ class LexSearch(Solve):
             value = getattr(config, name)
             if value is not None and value < 1:
                 raise InvalidProblem(f"{name} must be at least 1, got {value}")
-        positive = positive_lead(problem, self.order.ranks[0])
+        if positive is None:  # a sub-search is given its parent's (same grid and costs)
+            positive = positive_lead(problem, self.order.ranks[0])
+        self.positive = positive
         #: per-branch threshold: only where termination needs it (zero-cost plateaus)
         self.merge_threshold = NEVER if positive else config.merge_threshold
         #: disjoint splits here (see ``LcbsConfig.disjoint_plateaus``)
@@ -97,6 +101,7 @@ class LexSearch(Solve):
         self.tree_pairs = SplitCount()  #: splits per pair of member sets over the whole tree
         self.pair_cache: dict[tuple[int, int], int | None] = {}
         self.pair_spent = 0  #: low-level expansions used by pairwise sub-searches
+        self.pair_plans = PairPlans()  #: solved pairs, reused across nodes (planner.cbs.pairs)
         self.k = problem.num_agents
         self.width = problem.grid.width
         self.relax = relaxes(config.conflict_rank, env, problem)
@@ -356,6 +361,10 @@ class LexSearch(Solve):
         if a > b:
             a, b = b, a
         key = (node.cids[a], node.cids[b])
+        if key not in self.pair_cache and self.config.pairwise_reuse:
+            hit = self.pair_plans.lookup((a, b), node.cons[a], node.cons[b])
+            if hit is not None:
+                self.pair_cache[key] = hit[0]
         if key not in self.pair_cache:
             cfg = self.config
             per = pairwise_budget(cfg, len(self.order.ranks), self.pair_spent, self.budget)
@@ -384,13 +393,19 @@ class LexSearch(Solve):
                 ),
                 env=self.env,
                 init_cons=(relabel(node.cons[a], 0), relabel(node.cons[b], 1)),
+                positive=self.positive,
             )
-            status, _, _, bound = sub.search()
+            status, _, solved, bound = sub.search()
             self.stats["low_level_searches"] += sub.stats["low_level_searches"]
             self.budget.charge(sub.budget.expansions)
             self.pair_spent += sub.budget.expansions
             if status is Status.INFEASIBLE:
                 self.pair_cache[key] = None
+                self.pair_plans.store((a, b), node.cons[a], node.cons[b], (None, None))
+            elif solved is not None:  # exact: its plan may answer descendants' keys
+                self.pair_cache[key] = solved.total
+                plan = (solved.paths[0], solved.paths[1])
+                self.pair_plans.store((a, b), node.cons[a], node.cons[b], (solved.total, plan))
             else:  # a sub-search stopped before any bound falls back to no increase
                 self.pair_cache[key] = node.lbs[a] + node.lbs[b] if bound is None else bound
         value = self.pair_cache[key]

@@ -13,7 +13,7 @@ edge-weighted minimum vertex cover of the weighted dependency graph (:mod:`plann
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Protocol
 
@@ -57,6 +57,11 @@ class Eval:
     floor: int = 0
     #: with ``LcbsConfig.tier_priority``: the cardinality per tier (planner.cbs.tiers)
     tiers: tuple[int, ...] = ()
+    #: :func:`matching_bound`'s weight of this conflict once known (at most one entry; a
+    #: fresh box per object, never copied by ``replace``). The evaluation's memo key holds
+    #: the two robots' cids and bounds, all the pairwise bound reads, so the weight is the
+    #: same on every node that shares the evaluation
+    weight: list[int] = field(default_factory=list, init=False, compare=False, repr=False)
 
     @cached_property
     def cardinality(self) -> int:
@@ -102,6 +107,9 @@ class LexSearch(Protocol):
     mdds: MddCache
     #: :func:`classified`'s memo: key -> (evaluation, the paths the key names)
     classified: dict[ClassifyKey, tuple[Eval | None, list[object]]]
+
+    #: pairwise optima by the two robots' constraint-list ids (``None``: no joint plan)
+    pair_cache: dict[tuple[int, int], int | None]
 
     def split(self, c: Conflict) -> tuple[Side, Side]: ...
     def pair_increase(self, node: CTNode, a: int, b: int) -> int | None: ...
@@ -410,19 +418,30 @@ def matching_bound(s: LexSearch, node: CTNode, evals: list[Eval]) -> int:
     side's increase; the groups of a matching are disjoint, so the increases add up.
     """
     cands = []
+    pairwise = s.config.pairwise
+    groups = node.groups
     for e in evals:
         if e.cardinality < 2:
             continue
-        d = [x for x in e.bounds if x is not None]
         a, b = e.conflict.a, e.conflict.b
-        w = max(0, min(d))
-        if s.config.pairwise and node.groups[a] == a and node.groups[b] == b:
-            pw = s.pair_increase(node, a, b)
-            if pw is None:
-                return INFEASIBLE_PAIR
-            w = max(w, pw)
+        singles = groups[a] == a and groups[b] == b
+        box = e.weight
+        if box and singles:
+            w = box[0]
+        else:
+            w = max(0, min(x for x in e.bounds if x is not None))
+            if pairwise and singles:
+                pw = s.pair_increase(node, a, b)
+                w = INFEASIBLE_PAIR if pw is None else max(w, pw)
+                # a pair skipped for the budget share is not cached, nor its weight
+                if (node.cids[min(a, b)], node.cids[max(a, b)]) in s.pair_cache:
+                    box.append(w)
+            elif singles:
+                box.append(w)
+        if w == INFEASIBLE_PAIR:
+            return INFEASIBLE_PAIR
         if w > 0:
-            cands.append((w, node.groups[a], node.groups[b]))
+            cands.append((w, groups[a], groups[b]))
     cands.sort(key=lambda x: -x[0])
     used: set[int] = set()
     h = 0

@@ -51,8 +51,11 @@ class LcbsConfig:
     #: with strictly positive leading costs (module docstring, *Termination*) the per-branch
     #: count is not needed and not used; instead a pair of member sets is merged once it has
     #: been split this many times over the whole tree (MA-CBS's global count), only so that
-    #: an unsolvable instance is proved (``None``: never merge; it then runs to the budget)
-    tree_merge_threshold: int | None = 1024
+    #: an unsolvable instance is proved (``None``: never merge; it then runs to the budget).
+    #: High: any finite value proves it, and each merge costs. At 1024 the most split pairs
+    #: of random-32-32-10 with 3 objectives and 30 robots merged after ~5 s, and the merged
+    #: pairs' joint searches then took 60 % of the solve (docs/benchmarks.md, mo3b)
+    tree_merge_threshold: int | None = 16384
     #: with strictly positive leading costs: after this many splits of a pair over the
     #: whole tree, check once whether the pair alone has a joint plan (module docstring)
     pair_check_threshold: int | None = 64
@@ -96,6 +99,11 @@ class LcbsConfig:
     #: CT nodes 2-10x (docs/benchmarks.md, "Three objectives and the ladder's misses")
     pairwise_expansions_lex: int | None = 10_000
     pairwise_share_lex: float | None = 1.0
+    #: answer a pairwise bound from an ancestor node's solved pair where that pair's optimal
+    #: joint plan keeps the constraints added since (planner.cbs.pairs: then the optimum is
+    #: the same), instead of a new sub-search (docs/benchmarks.md, "Three objectives at
+    #: k=30 (mo3b)")
+    pairwise_reuse: bool = True
     #: rectangle reasoning (barrier constraints, Li et al. AAAI 2019; see _rectangle)
     rectangle: bool = True
     #: corridor reasoning (range-like vertex constraints, Li et al. ICAPS 2020; see
@@ -175,6 +183,7 @@ class LcbsConfig:
             target_reasoning=False,
             max_evaluated=1,
             pairwise=False,
+            pairwise_reuse=False,
             rectangle=False,
             corridor=False,
             cost_corridor=False,
