@@ -5,7 +5,7 @@ from __future__ import annotations
 from hypothesis import event, given, settings
 
 from planner import CostModel, Grid, MapfProblem
-from planner.anytime.bound import conflicting_pairs, pairwise_bound
+from planner.anytime.bound import conflict_groups, conflicting_pairs, group_bound, pairwise_bound
 from planner.anytime.distance import DistanceTables
 from planner.budget import Budget
 from planner.lastar import LowLevelEnv
@@ -63,3 +63,58 @@ def test_conflicting_pairs_sees_vertex_swap_and_parked_conflicts():
     assert conflicting_pairs([(0, 1), (2, 1)]) == [(0, 1)]  # vertex
     assert conflicting_pairs([(5,), (4, 5, 6)]) == [(0, 1)]  # through a parked robot
     assert conflicting_pairs([(0, 1), (2, 3)]) == []
+
+
+@settings(max_examples=60, deadline=None)
+@given(small_instances(max_side=5, max_agents=3))
+def test_group_bound_lies_between_the_solo_sum_and_the_bruteforce_optimum(inst):
+    problem, order = inst
+    env = LowLevelEnv(problem.grid, problem.costs.order(order), problem.costs)
+    tables = DistanceTables(env)
+    if any(
+        int(tables.row(g)[s]) == tables.unreachable
+        for s, g in zip(problem.start_cells, problem.goal_cells, strict=True)
+    ):
+        return
+    best = oracle_total(problem, order)
+    cm = problem.costs
+    # groups of two (a partition, several groups) and of eight (the whole team), and a
+    # budget so small that groups stop on it and give LCBS's CT bound instead
+    for sizes, cap in (((2,), 200_000), ((8,), 200_000), ((2, 8), 30)):
+        gb = group_bound(problem, env, tables, Budget(None, cap), sizes=sizes)
+        if gb.infeasible:
+            assert best is None
+            event("infeasible group")
+            continue
+        assert key(gb.bound, order) >= key(gb.solo, order)
+        if best is not None:
+            assert key(cm.to_units(gb.bound), order) <= key(best, order)
+            event("raised" if gb.bound != gb.solo else "solo")
+
+
+def test_three_robots_through_one_gap_lift_the_group_bound_above_the_matching():
+    # robots 0 and 1 queue behind each other through the gap while 2 comes the other way:
+    # a matching counts one pair's increase, the group of three counts all of it
+    grid = Grid.from_strings(["......", "@@.@@@", "......"])
+    starts, goals = ((0, 0), (1, 0), (2, 2)), ((2, 2), (3, 2), (0, 0))
+    p = MapfProblem(grid, CostModel.unit(grid), starts, goals)
+    env = LowLevelEnv(grid, p.costs.order(), p.costs)
+    tables = DistanceTables(env)
+    pb = pairwise_bound(p, env, tables, Budget(None, 200_000))
+    gb = group_bound(p, env, tables, Budget(None, 200_000))
+    best = oracle_total(p, (0,))
+    assert best is not None and gb.size == 8 and gb.solved == gb.groups == 1
+    assert pb.bound < gb.bound == (int(best[0]),)
+
+
+def test_conflict_groups_partition_the_conflicting_robots_within_the_size():
+    pairs = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (6, 7), (7, 8)]
+    for size in (2, 3, 4, 8):
+        groups = conflict_groups(9, pairs, size)
+        members = [a for g in groups for a in g]
+        assert len(members) == len(set(members)) and set(members) <= set(range(9))
+        assert all(2 <= len(g) <= size for g in groups)
+        # a group is connected in the conflict graph (it grew along conflicts)
+        for g in groups:
+            inside = {(i, j) for i, j in pairs if i in g and j in g}
+            assert len(inside) >= len(g) - 1

@@ -24,6 +24,19 @@ those two paths are a joint plan at ``c_i* + c_j*``). They are solved in the ord
 optimum in its small budget contributes nothing. ``M`` is chosen greedily by ``Delta``,
 largest first. A pair proved to have no joint plan proves the whole problem infeasible.
 
+Groups (:func:`group_bound`). The same argument holds for any partition of the robots
+into disjoint *groups*: ``LB_P = sum_i c_i* + sum_{G in P} Delta_G`` with ``Delta_G`` the
+group's LCBS optimum alone on the map minus its solo optima (or, when LCBS stops on its
+budget, its certified CT bound ``min f`` minus them: still a lower bound of the group's
+total in every plan, whose restriction to ``G`` is a conflict-free plan of ``G``). A pair's
+increase only counts once per robot; a group's counts every interaction inside it (a queue
+of eight robots through one gap). Groups are grown greedily in the conflict graph of the
+solo paths (:func:`conflict_groups`), at sizes 8, 16, 32, ... while the budget lasts, and
+the largest ``LB_P`` (under ``theta``) of any level is kept: a maximum of lower bounds is
+one. Measured (random-32-32-10, 400 robots, 1 objective, loaded machine): the matching of
+256 pairs gives 8658 over solo optima of 8629, groups of 8/16/32 give 8676/8699/8732 in
+0.5/0.3/1.0 s, groups of 64 8767 in 9.6 s (3 of 9 groups stopped on their budget).
+
 >>> from planner.grid import Grid
 >>> from planner.costs import CostModel
 >>> from planner.lastar import LowLevelEnv
@@ -36,10 +49,14 @@ largest first. A pair proved to have no joint plan proves the whole problem infe
 >>> pb = pairwise_bound(p, env, DistanceTables(env), Budget(5.0))
 >>> pb.solo, pb.bound, pb.pairs_solved  # one robot takes the 7-step way round
 ((6,), (10,), 1)
+>>> gb = group_bound(p, env, DistanceTables(env), Budget(5.0))
+>>> gb.bound, gb.size, gb.groups, gb.solved
+((10,), 8, 1, 1)
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -168,3 +185,126 @@ def pairwise_bound(
         for o in range(n):
             bound[o] += d[o]
     return PairwiseBound(solo, tuple(bound), len(pairs), solved, matched)
+
+
+#: the group sizes of :func:`group_bound`'s levels, smallest first
+GROUP_SIZES = (8, 16, 32)
+#: low-level expansions of each group's LCBS, per robot of the group
+GROUP_EXPANSIONS = 5_000
+
+
+@dataclass(frozen=True)
+class GroupBound:
+    """``LB_P`` of the best level in quantised units (objective order), and that level."""
+
+    solo: tuple[int, ...]  #: ``sum_i c_i*``
+    bound: tuple[int, ...]  #: ``max_P LB_P`` (``>=_theta solo``)
+    size: int = 0  #: the group size of the level that gave ``bound`` (0: none raised it)
+    groups: int = 0  #: groups of that level (of two robots or more)
+    solved: int = 0  #: of those, proved optimal by LCBS (the rest gave their CT bound)
+    levels: int = 0  #: levels tried (the last one may be partial: the budget ran out)
+    infeasible: bool = False  #: a group has no joint plan: neither has the problem
+
+
+def conflict_groups(k: int, pairs: Sequence[tuple[int, int]], size: int) -> list[list[int]]:
+    """Disjoint groups of at most ``size`` robots, grown in the conflict graph ``pairs``.
+
+    Greedy: the robot with the most ungrouped conflicting robots starts a group, which
+    grows breadth-first through ungrouped conflicting robots (those with the most
+    ungrouped conflicts first). Robots with no conflict, or left alone, form no group.
+
+    >>> conflict_groups(5, [(0, 1), (1, 2), (3, 4)], 2)
+    [[1, 0], [3, 4]]
+    >>> conflict_groups(5, [(0, 1), (1, 2), (3, 4)], 8)
+    [[1, 0, 2], [3, 4]]
+    """
+    nb: list[set[int]] = [set() for _ in range(k)]
+    for i, j in pairs:
+        nb[i].add(j)
+        nb[j].add(i)
+    free = {a for a in range(k) if nb[a]}
+    groups: list[list[int]] = []
+    while free:
+        a = max(free, key=lambda x: (len(nb[x] & free), -x))
+        group, frontier = [a], deque([a])
+        free.discard(a)
+        while frontier and len(group) < size:
+            b = frontier.popleft()
+            for c in sorted(nb[b] & free, key=lambda x: (-len(nb[x] & free), x)):
+                if len(group) >= size:
+                    break
+                group.append(c)
+                free.discard(c)
+                frontier.append(c)
+        if len(group) > 1:
+            groups.append(group)
+    return groups
+
+
+def group_bound(
+    problem: MapfProblem,
+    env: LowLevelEnv,
+    tables: DistanceTables,
+    budget: Budget,
+    *,
+    sizes: Sequence[int] = GROUP_SIZES,
+    group_expansions: int = GROUP_EXPANSIONS,
+) -> GroupBound:
+    """``max_P LB_P`` over partitions into conflict groups of each of ``sizes`` (module doc).
+
+    Each group's LCBS gets what is left of ``budget`` (at most ``group_expansions`` low-level
+    expansions per robot of the group), which is charged with them; a level cut short by
+    the budget still bounds (its unsolved groups add nothing). This never raises.
+    """
+    starts, goals = problem.start_cells, problem.goal_cells
+    pk, cm = env.packing, problem.costs
+    ranks = env.order.ranks
+    n, k = cm.n, problem.num_agents
+    solo_vec = [
+        pk.unpack(tables.packed(int(tables.row(g)[s]))) for s, g in zip(starts, goals, strict=True)
+    ]
+    solo = tuple(sum(v[o] for v in solo_vec) for o in range(n))
+    pairs = conflicting_pairs([tables.descend(s, g) for s, g in zip(starts, goals, strict=True)])
+    best = GroupBound(solo, solo)
+    zero = (0,) * n
+    levels = 0
+    for size in sizes:
+        groups = conflict_groups(k, pairs, size)
+        if not groups:
+            break
+        levels += 1
+        lift = [0] * n
+        solved = 0
+        for group in groups:
+            left = None if budget.seconds is None else budget.seconds - budget.elapsed()
+            cap = group_expansions * len(group)
+            if budget.max_expansions is not None:
+                cap = min(cap, budget.max_expansions - budget.expansions)
+            if (left is not None and left <= 0) or cap <= 0:
+                break
+            sub = MapfProblem(
+                problem.grid,
+                cm,
+                tuple(problem.starts[a] for a in group),
+                tuple(problem.goals[a] for a in group),
+            )
+            r = lcbs(sub, ranks, time_limit=left, max_expansions=cap)
+            budget.expansions += r.stats.low_level_expansions
+            if r.status is Status.INFEASIBLE:
+                return GroupBound(solo, solo, size, len(groups), solved, levels, infeasible=True)
+            if r.status is Status.OPTIMAL and r.total is not None:
+                solved += 1
+                got = cm.quantised(r.total)
+            elif r.lower_bound is not None:  # LCBS's certified CT bound at its stop
+                got = cm.quantised(r.lower_bound)
+            else:
+                continue
+            d = tuple(got[o] - sum(solo_vec[a][o] for a in group) for o in range(n))
+            if tuple(d[o] for o in ranks) > zero:  # (never below: LCBS's root is the solo sum)
+                lift = [x + y for x, y in zip(lift, d, strict=True)]
+        bound = tuple(x + y for x, y in zip(solo, lift, strict=True))
+        if tuple(bound[o] for o in ranks) > tuple(best.bound[o] for o in ranks):
+            best = GroupBound(solo, bound, size, len(groups), solved, levels)
+        if len(groups) == 1 and len(groups[0]) == len({a for p in pairs for a in p}):
+            break  # one group holds every conflicting robot: larger ones are the same
+    return GroupBound(solo, best.bound, best.size, best.groups, best.solved, levels)

@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum
 
+from planner.anytime.bound import GROUP_SIZES
 from planner.costs import Number
 from planner.result import PlanResult
 
@@ -52,9 +53,14 @@ class AnytimeConfig:
     #: 0: off). Off: with main's faster LNS (lns-gap) a tenth cost more than it gave
     #: (random-32-32-10/400, 60 s, one pair: 12 699 off against 13 244 at 1/10)
     restart_share: float = 0.0
-    #: share of the remaining budget spent raising the bound by pairwise LCBS (0: off)
+    #: share of the remaining budget spent raising the bound by LCBS on groups or pairs
+    #: of conflicting robots (0: off)
     pairwise_share: float = 0.1
-    max_pairs: int | None = 256  #: conflicting pairs solved at most for the bound
+    #: the group sizes of the bound's levels (:func:`.bound.group_bound`); empty: pairs
+    #: over a matching instead (:func:`.bound.pairwise_bound`). random-32-32-10, 400
+    #: robots: 8732 with groups up to 32 against the matching's 8658 (solo sum 8629)
+    group_sizes: tuple[int, ...] = GROUP_SIZES
+    max_pairs: int | None = 256  #: conflicting pairs solved at most for the matching
     #: LA* expansions one LNS iteration may spend before it is given up, per free cell of
     #: the map (at least 100 000; ``None``: any). A fixed 100 000 gave up every iteration on
     #: warehouse-20-40-10-2-2 (38 756 free cells, 300 robots: no improvement in 60 s)

@@ -24,8 +24,10 @@ sum-of-costs):
    if ``restart_share`` is set (off by default), LaCAM is re-run from other seeds in that
    share of what is left (:func:`.lacam.lacam_restarts`: each run stops once its certified
    cost bound reaches the best total so far).
-2b. The bound is raised by pairwise LCBS optima over a matching (:mod:`.bound`) in a
-   ``pairwise_share`` of what is left; it stays certified.
+2b. The bound is raised in a ``pairwise_share`` of what is left by the LCBS optima of
+   disjoint groups of conflicting robots (:func:`.bound.group_bound`, ``group_sizes``), or,
+   with no group sizes, of pairs over a matching (:func:`.bound.pairwise_bound`); it stays
+   certified.
 3. Repeat until the budget ends or the plan's total equals ``LB`` (then it is proved
    lexicographically optimal: status ``optimal``): destroy a neighbourhood
    (:mod:`.neighbourhood`, kind chosen by ALNS weights; by another roulette, joined by the
@@ -53,7 +55,7 @@ from __future__ import annotations
 import random
 from collections.abc import Callable, Sequence
 
-from planner.anytime.bound import pairwise_bound
+from planner.anytime.bound import GroupBound, PairwiseBound, group_bound, pairwise_bound
 from planner.anytime.config import (
     DEFAULT_SECONDS,
     AnytimeConfig,
@@ -232,9 +234,14 @@ def anytime(
             report(0, "restart", total, method.value)
         budget.expansions += share.expansions
     if cfg.pairwise_share > 0 and k > 1 and pk.unpack(total) != lb_q:
-        # raise the bound: pairwise LCBS optima over a matching (:mod:`.bound`)
+        # raise the bound: LCBS optima of conflict groups, or of pairs (:mod:`.bound`)
         share = _share(budget, cfg.pairwise_share)
-        pb = pairwise_bound(problem, env, tables, share, max_pairs=cfg.max_pairs)
+        if cfg.group_sizes:
+            pb: PairwiseBound | GroupBound = group_bound(
+                problem, env, tables, share, sizes=cfg.group_sizes
+            )
+        else:
+            pb = pairwise_bound(problem, env, tables, share, max_pairs=cfg.max_pairs)
         budget.expansions += share.expansions
         if pb.bound != lb_q and not pb.infeasible:  # (infeasible cannot be: a plan exists)
             lb_q = pb.bound
@@ -256,14 +263,14 @@ def anytime(
     after: list[int] = []  # solo arrival times
     if cfg.goal_crossers:
         after = [len(tables.descend(starts[a], goals[a])) - 1 for a in range(k)]
+    cells = [cur[a].cells for a in range(k)]  # kept up to date with ``cur``
+    delays = [(cur[a].cost - best_single[a]) // lead_unit for a in range(k)]
     try:
         while pk.unpack(total) != lb_q:
             it += 1
             budget.check()
             kind = adaptive.choose()
             size = sizes.choose() if len(arms) > 1 else arms[0]
-            cells = [cur[a].cells for a in range(k)]
-            delays = [(cur[a].cost - best_single[a]) // lead_unit for a in range(k)]
             if kind is Kind.COST:
                 hood = by_cost(delays, size, rng)
             elif kind is Kind.RANDOM_WALK:
@@ -274,7 +281,7 @@ def anytime(
                 hood = by_random(k, size, rng)
             cross = cfg.goal_crossers and crossing.choose()
             if cross:
-                last = max(len(cur[a].cells) for a in range(k)) - 1
+                last = res.last_time  # (``res`` holds every path here)
                 hood = with_goal_crossers(hood, goals, after, index.who, size_v, last, 2 * size)
             old = sum(cur[a].cost for a in hood)
             for a in hood:
@@ -298,11 +305,15 @@ def anytime(
             gain = 0
             if failed is None and sum(p.cost for p in new.values()) < old + tie:
                 gain = old - sum(p.cost for p in new.values())
-                for a in new:
+                moved = [a for a, p in new.items() if p.cells != cur[a].cells]
+                for a in moved:
                     index.remove(a, cur[a].cells)
-                for a, p in new.items():
-                    index.add(a, p.cells)
+                for a in moved:
+                    index.add(a, new[a].cells)
                 cur.update(new)
+                for a in new:
+                    cells[a] = new[a].cells
+                    delays[a] = (new[a].cost - best_single[a]) // lead_unit
                 total -= gain
                 accepted += gain > 0  # improvements (a tie is kept but not counted)
             else:
