@@ -61,6 +61,10 @@ class AnytimeConfig:
     #: robots: 8732 with groups up to 32 against the matching's 8658 (solo sum 8629)
     group_sizes: tuple[int, ...] = GROUP_SIZES
     max_pairs: int | None = 256  #: conflicting pairs solved at most for the matching
+    #: raise the bound in the last ``pairwise_share`` of the budget rather than before LNS:
+    #: LNS gains most in its first seconds (random-32-32-10/400: some 600 per second
+    #: against 15-20 at 60 s), and the groups' LCBS took 2-4 s on the loaded machine
+    bound_last: bool = True
     #: LA* expansions one LNS iteration may spend before it is given up, per free cell of
     #: the map (at least 100 000; ``None``: any). A fixed 100 000 gave up every iteration on
     #: warehouse-20-40-10-2-2 (38 756 free cells, 300 robots: no improvement in 60 s)

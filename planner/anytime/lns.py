@@ -24,10 +24,12 @@ sum-of-costs):
    if ``restart_share`` is set (off by default), LaCAM is re-run from other seeds in that
    share of what is left (:func:`.lacam.lacam_restarts`: each run stops once its certified
    cost bound reaches the best total so far).
-2b. The bound is raised in a ``pairwise_share`` of what is left by the LCBS optima of
-   disjoint groups of conflicting robots (:func:`.bound.group_bound`, ``group_sizes``), or,
-   with no group sizes, of pairs over a matching (:func:`.bound.pairwise_bound`); it stays
-   certified.
+2b. The bound is raised by the LCBS optima of disjoint groups of conflicting robots
+   (:func:`.bound.group_bound`, ``group_sizes``), or, with no group sizes, of pairs over a
+   matching (:func:`.bound.pairwise_bound`); it stays certified. It runs once, when only a
+   ``pairwise_share`` of what was left before LNS remains (``bound_last``; LNS iterations
+   stop short of that point), or before LNS: LNS gains most early on, so the bound's
+   seconds cost the plan least at the end.
 3. Repeat until the budget ends or the plan's total equals ``LB`` (then it is proved
    lexicographically optimal: status ``optimal``): destroy a neighbourhood
    (:mod:`.neighbourhood`, kind chosen by ALNS weights; by another roulette, joined by the
@@ -233,18 +235,16 @@ def anytime(
                 res.add(a, p.cells)
             report(0, "restart", total, method.value)
         budget.expansions += share.expansions
-    if cfg.pairwise_share > 0 and k > 1 and pk.unpack(total) != lb_q:
-        # raise the bound: LCBS optima of conflict groups, or of pairs (:mod:`.bound`)
-        share = _share(budget, cfg.pairwise_share)
-        if cfg.group_sizes:
-            pb: PairwiseBound | GroupBound = group_bound(
-                problem, env, tables, share, sizes=cfg.group_sizes
-            )
-        else:
-            pb = pairwise_bound(problem, env, tables, share, max_pairs=cfg.max_pairs)
-        budget.expansions += share.expansions
-        if pb.bound != lb_q and not pb.infeasible:  # (infeasible cannot be: a plan exists)
-            lb_q = pb.bound
+    # the bound is raised once, in the last ``pairwise_share`` of what is left now
+    # (``bound_last``), or here, before LNS
+    bound_due = cfg.pairwise_share > 0 and k > 1 and pk.unpack(total) != lb_q
+    reserve = _share(budget, cfg.pairwise_share)  # its size: time and expansions
+    if bound_due and not cfg.bound_last:
+        raised = _raised_bound(problem, env, tables, _share(budget, cfg.pairwise_share), cfg)
+        budget.expansions += raised[1]
+        bound_due = False
+        if raised[0] is not None:
+            lb_q = raised[0]
             lower = cm.to_units(lb_q)
             report(0, "bound", total)
     adaptive: Adaptive[Kind] = Adaptive(rng, cfg.gamma)
@@ -269,6 +269,16 @@ def anytime(
         while pk.unpack(total) != lb_q:
             it += 1
             budget.check()
+            if bound_due and _left(budget, reserve):  # the bound's turn
+                raised = _raised_bound(problem, env, tables, _share(budget, 1.0), cfg)
+                budget.expansions += raised[1]
+                bound_due = False
+                if raised[0] is not None:
+                    lb_q = raised[0]
+                    lower = cm.to_units(lb_q)
+                    report(it, "bound", total)
+                    if pk.unpack(total) == lb_q:
+                        break
             kind = adaptive.choose()
             size = sizes.choose() if len(arms) > 1 else arms[0]
             if kind is Kind.COST:
@@ -289,9 +299,13 @@ def anytime(
             replan = sorted(hood)
             rng.shuffle(replan)
             step = _share(budget, 1.0)  # this iteration's budget, capped below
+            if bound_due:  # ... and ending where the bound's share begins
+                _cut(step, reserve)
             if cfg.iteration_expansions is not None:
                 cap = max(100_000, cfg.iteration_expansions * problem.grid.free_cells)
-                step.max_expansions = min(step.max_expansions or cap, cap)
+                step.max_expansions = (
+                    cap if step.max_expansions is None else min(step.max_expansions, cap)
+                )
             try:
                 new, failed = plan_in_order(
                     env, starts, goals, replan, res, step, cap=old + tie, lower=best_single
@@ -386,6 +400,44 @@ def _first_by_lacam(
         budget.check()  # nothing left for prioritised planning: a timeout
         return None
     return dict(enumerate(plan))
+
+
+def _raised_bound(
+    problem: MapfProblem,
+    env: LowLevelEnv,
+    tables: DistanceTables,
+    share: Budget,
+    cfg: AnytimeConfig,
+) -> tuple[tuple[int, ...] | None, int]:
+    """The raised bound (``None``: not raised) and the expansions it took, in ``share``:
+    LCBS optima of conflict groups, or of pairs over a matching (:mod:`.bound`)."""
+    if cfg.group_sizes:
+        pb: PairwiseBound | GroupBound = group_bound(
+            problem, env, tables, share, sizes=cfg.group_sizes
+        )
+    else:
+        pb = pairwise_bound(problem, env, tables, share, max_pairs=cfg.max_pairs)
+    if pb.bound == pb.solo or pb.infeasible:  # (infeasible cannot be: a plan exists)
+        return None, share.expansions
+    return pb.bound, share.expansions
+
+
+def _left(budget: Budget, reserve: Budget) -> bool:
+    """Whether no more than ``reserve``'s time or expansions are left of ``budget``."""
+    if reserve.seconds is not None and budget.seconds is not None:
+        if budget.seconds - budget.elapsed() <= reserve.seconds:
+            return True
+    if reserve.max_expansions is not None and budget.max_expansions is not None:
+        return budget.max_expansions - budget.expansions <= reserve.max_expansions
+    return False
+
+
+def _cut(step: Budget, reserve: Budget) -> None:
+    """Shorten ``step`` (a fresh share of all that is left) by ``reserve``'s size."""
+    if step.seconds is not None and reserve.seconds is not None:
+        step.seconds = max(step.seconds - reserve.seconds, 0.0)
+    if step.max_expansions is not None and reserve.max_expansions is not None:
+        step.max_expansions = max(step.max_expansions - reserve.max_expansions, 0)
 
 
 def _share(budget: Budget, fraction: float) -> Budget:
