@@ -103,7 +103,7 @@ def test_three_robots_through_one_gap_lift_the_group_bound_above_the_matching():
     pb = pairwise_bound(p, env, tables, Budget(None, 200_000))
     gb = group_bound(p, env, tables, Budget(None, 200_000))
     best = oracle_total(p, (0,))
-    assert best is not None and gb.size == 8 and gb.solved == gb.groups == 1
+    assert best is not None and gb.size == 32 and gb.solved == gb.groups == 1
     assert pb.bound < gb.bound == (int(best[0]),)
 
 

@@ -31,11 +31,12 @@ budget, its certified CT bound ``min f`` minus them: still a lower bound of the 
 total in every plan, whose restriction to ``G`` is a conflict-free plan of ``G``). A pair's
 increase only counts once per robot; a group's counts every interaction inside it (a queue
 of eight robots through one gap). Groups are grown greedily in the conflict graph of the
-solo paths (:func:`conflict_groups`), at sizes 8, 16, 32, ... while the budget lasts, and
-the largest ``LB_P`` (under ``theta``) of any level is kept: a maximum of lower bounds is
-one. Measured (random-32-32-10, 400 robots, 1 objective, loaded machine): the matching of
+solo paths (:func:`conflict_groups`), at each of the given sizes (levels) while the budget
+lasts, and the largest ``LB_P`` (under ``theta``) of any level is kept: a maximum of lower
+bounds is one. Measured (random-32-32-10, 400 robots, 1 objective, loaded machine): the matching of
 256 pairs gives 8658 over solo optima of 8629, groups of 8/16/32 give 8676/8699/8732 in
-0.5/0.3/1.0 s, groups of 64 8767 in 9.6 s (3 of 9 groups stopped on their budget).
+0.5/0.3/1.0 s, groups of 64 8767 in 9.6 s (3 of 9 groups stopped on their budget); groups of
+32 alone 8740 in 0.8 s of CPU, so 32 is the default level.
 
 >>> from planner.grid import Grid
 >>> from planner.costs import CostModel
@@ -51,7 +52,7 @@ one. Measured (random-32-32-10, 400 robots, 1 objective, loaded machine): the ma
 ((6,), (10,), 1)
 >>> gb = group_bound(p, env, DistanceTables(env), Budget(5.0))
 >>> gb.bound, gb.size, gb.groups, gb.solved
-((10,), 8, 1, 1)
+((10,), 32, 1, 1)
 """
 
 from __future__ import annotations
@@ -188,7 +189,7 @@ def pairwise_bound(
 
 
 #: the group sizes of :func:`group_bound`'s levels, smallest first
-GROUP_SIZES = (8, 16, 32)
+GROUP_SIZES = (32,)
 #: low-level expansions of each group's LCBS, per robot of the group
 GROUP_EXPANSIONS = 5_000
 

@@ -57,8 +57,9 @@ class AnytimeConfig:
     #: of conflicting robots (0: off)
     pairwise_share: float = 0.1
     #: the group sizes of the bound's levels (:func:`.bound.group_bound`); empty: pairs
-    #: over a matching instead (:func:`.bound.pairwise_bound`). random-32-32-10, 400
-    #: robots: 8732 with groups up to 32 against the matching's 8658 (solo sum 8629)
+    #: over a matching only (:func:`.bound.pairwise_bound`). random-32-32-10, 400
+    #: robots: 8740 with groups of 32 against the matching's 8658 (solo sum 8629); the
+    #: bound keeps the larger of the two (:func:`.lns._raised_bound`)
     group_sizes: tuple[int, ...] = GROUP_SIZES
     max_pairs: int | None = 256  #: conflicting pairs solved at most for the matching
     #: raise the bound in the last ``pairwise_share`` of the budget rather than before LNS:

@@ -409,17 +409,32 @@ def _raised_bound(
     share: Budget,
     cfg: AnytimeConfig,
 ) -> tuple[tuple[int, ...] | None, int]:
-    """The raised bound (``None``: not raised) and the expansions it took, in ``share``:
-    LCBS optima of conflict groups, or of pairs over a matching (:mod:`.bound`)."""
-    if cfg.group_sizes:
-        pb: PairwiseBound | GroupBound = group_bound(
-            problem, env, tables, share, sizes=cfg.group_sizes
-        )
-    else:
-        pb = pairwise_bound(problem, env, tables, share, max_pairs=cfg.max_pairs)
-    if pb.bound == pb.solo or pb.infeasible:  # (infeasible cannot be: a plan exists)
+    """The raised bound (``None``: not raised) and the expansions it took, in ``share``.
+
+    Pairs over a matching (:func:`.bound.pairwise_bound`) get half of ``share``, conflict
+    groups (:func:`.bound.group_bound`) the rest, and the larger bound under the order is
+    kept (a maximum of lower bounds is one). Neither dominates: random-32-32-10 with 400
+    robots, groups of 32 raise the solo sum 8629 to 8740 and pairs to 8658;
+    warehouse-20-40-10-2-2 with 300 robots and 3 objectives, pairs raise the leading tier
+    by 2 and groups (whose LCBS stop on their budgets there) not at all.
+    """
+    ranks = env.order.ranks
+    first = _share(share, 1 / 2 if cfg.group_sizes else 1.0)
+    best: PairwiseBound | GroupBound = pairwise_bound(
+        problem, env, tables, first, max_pairs=cfg.max_pairs
+    )
+    share.expansions += first.expansions
+    if best.infeasible:  # (cannot be: a plan exists)
         return None, share.expansions
-    return pb.bound, share.expansions
+    if cfg.group_sizes:
+        rest = _share(share, 1.0)
+        gb = group_bound(problem, env, tables, rest, sizes=cfg.group_sizes)
+        share.expansions += rest.expansions
+        if not gb.infeasible and [gb.bound[o] for o in ranks] > [best.bound[o] for o in ranks]:
+            best = gb
+    if best.bound == best.solo:
+        return None, share.expansions
+    return best.bound, share.expansions
 
 
 def _left(budget: Budget, reserve: Budget) -> bool:
