@@ -319,11 +319,10 @@ def anytime(
             gain = 0
             if failed is None and sum(p.cost for p in new.values()) < old + tie:
                 gain = old - sum(p.cost for p in new.values())
-                moved = [a for a, p in new.items() if p.cells != cur[a].cells]
-                for a in moved:
+                for a in new:
                     index.remove(a, cur[a].cells)
-                for a in moved:
-                    index.add(a, new[a].cells)
+                for a, p in new.items():
+                    index.add(a, p.cells)
                 cur.update(new)
                 for a in new:
                     cells[a] = new[a].cells
