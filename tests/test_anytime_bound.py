@@ -118,3 +118,19 @@ def test_conflict_groups_partition_the_conflicting_robots_within_the_size():
         for g in groups:
             inside = {(i, j) for i, j in pairs if i in g and j in g}
             assert len(inside) >= len(g) - 1
+
+
+def test_groups_stopped_on_their_budget_still_bound_by_lcbs_ct_bound():
+    """A group whose LCBS stops on its budget adds its CT bound ``min f``: above the solo
+    sum, never above the brute-force optimum."""
+    grid = Grid.from_strings(["......", "@@.@@@", "......"])
+    starts, goals = ((0, 0), (1, 0), (2, 2)), ((2, 2), (3, 2), (0, 0))
+    p = MapfProblem(grid, CostModel.unit(grid), starts, goals)
+    env = LowLevelEnv(grid, p.costs.order(), p.costs)
+    tables = DistanceTables(env)
+    best = oracle_total(p, (0,))
+    assert best is not None
+    for cap in (400, 1000):
+        gb = group_bound(p, env, tables, Budget(None, cap))
+        assert gb.groups == 1 and gb.solved == 0  # stopped on the budget, not proved
+        assert gb.solo < gb.bound <= (int(best[0]),)
