@@ -24,7 +24,11 @@ class FirstPlan(str, Enum):
 
 @dataclass(frozen=True)
 class AnytimeConfig:
-    neighbourhood: int = 8  #: robots released per LNS iteration (MAPF-LNS's default)
+    #: robots released per LNS iteration (MAPF-LNS's default is 8). random-32-32-10, 400
+    #: robots, at a fixed 25 M LA* expansions (load-free): 2/3/4/5/8/12 robots gave
+    #: 12373/12345/12410/12616/13106/14026 (seed 0), 4 and 8 12410/13271 (seed 1), and one
+    #: 60 s pair 13727/14360; warehouse-20-40-10-2-2/300/3 at 40 M: 51821 (4), 51823 (8)
+    neighbourhood: int = 4
     #: draw the size per iteration from :data:`.neighbourhood.SIZES` by ALNS weights
     #: (rewarded per LA* expansion) instead of the fixed :attr:`neighbourhood`
     adaptive_size: bool = False
