@@ -24,11 +24,9 @@ class FirstPlan(str, Enum):
 
 @dataclass(frozen=True)
 class AnytimeConfig:
-    #: robots released per LNS iteration (MAPF-LNS's default is 8). random-32-32-10, 400
-    #: robots, at a fixed 25 M LA* expansions (load-free): 2/3/4/5/8/12 robots gave
-    #: 12373/12345/12410/12616/13106/14026 (seed 0), 4 and 8 12410/13271 (seed 1), and one
-    #: 60 s pair 13727/14360; warehouse-20-40-10-2-2/300/3 at 40 M: 51821 (4), 51823 (8)
-    neighbourhood: int = 4
+    #: robots released per LNS iteration; ``None``: :func:`neighbourhood_size` (4 on dense
+    #: teams, else MAPF-LNS's 8)
+    neighbourhood: int | None = None
     #: draw the size per iteration from :data:`.neighbourhood.SIZES` by ALNS weights
     #: (rewarded per LA* expansion) instead of the fixed :attr:`neighbourhood`
     adaptive_size: bool = False
@@ -79,6 +77,27 @@ class AnytimeConfig:
     #: first-plan priorities: smallest packed optimum first (see :mod:`.prioritized`);
     #: False: largest first
     shortest_first: bool = True
+
+
+#: the share of the free cells a team must fill to count as dense for the neighbourhood size
+DENSE = 0.25
+
+
+def neighbourhood_size(robots: int, free_cells: int) -> int:
+    """Robots released per LNS iteration by default: 4 when the team fills at least
+    :data:`DENSE` of the free cells, else 8 (MAPF-LNS's default).
+
+    Measured: random-32-32-10 with 400 robots (43 % of the free cells), at a fixed 25 M
+    LA* expansions (load-free), 2/3/4/5/8/12 robots gave 12373/12345/12410/12616/13106/
+    14026 (seed 0), 4 and 8 12410/13271 (seed 1), and 60 s pairs 13727/14360 and (through
+    the bench) 12681/13229. warehouse-20-40-10-2-2 with 300 robots (0.8 %): 51821 (4)
+    against 51823 (8) at 40 M, but one loaded 60 s pair 57995 (4) against 56615 (8): its
+    larger neighbourhoods gain in larger steps, so sparse teams keep 8.
+
+    >>> neighbourhood_size(400, 922), neighbourhood_size(300, 38756)
+    (4, 8)
+    """
+    return 4 if robots >= DENSE * free_cells else 8
 
 
 @dataclass(frozen=True)

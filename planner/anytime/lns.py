@@ -64,6 +64,7 @@ from planner.anytime.config import (
     AnytimeSolve,
     FirstPlan,
     Progress,
+    neighbourhood_size,
 )
 from planner.anytime.distance import DistanceTables
 from planner.anytime.lacam import Exhausted, lacam, lacam_restarts
@@ -248,7 +249,8 @@ def anytime(
             lower = cm.to_units(lb_q)
             report(0, "bound", total)
     adaptive: Adaptive[Kind] = Adaptive(rng, cfg.gamma)
-    arms = sorted({min(n, k) for n in SIZES}) if cfg.adaptive_size else [min(cfg.neighbourhood, k)]
+    hood_size = cfg.neighbourhood or neighbourhood_size(k, problem.grid.free_cells)
+    arms = sorted({min(n, k) for n in SIZES}) if cfg.adaptive_size else [min(hood_size, k)]
     sizes: Adaptive[int] = Adaptive(rng, cfg.gamma, arms=arms)
     crossing: Adaptive[bool] = Adaptive(rng, cfg.gamma, arms=(False, True))
     tabu: set[int] = set()
