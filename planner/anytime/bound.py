@@ -1,4 +1,5 @@
-"""A stronger certified lower bound: pairwise LCBS optima over a matching of robot pairs.
+"""Stronger certified lower bounds: LCBS optima of robot pairs over a matching, or of
+disjoint groups of conflicting robots.
 
 Paper notation: ``c_i*`` robot i's optimum alone; ``OPT_ij`` the lexicographically least
 total of robots i and j planned together, alone on the map (an exact LCBS solve, the same
