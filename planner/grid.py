@@ -14,6 +14,8 @@ Example
 
 from __future__ import annotations
 
+import functools
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -79,15 +81,16 @@ class Grid:
         return cls(cells, name=name)
 
     # -- geometry -----------------------------------------------------------------------
-    @property
+    # the geometry is read in inner loops: kept after the first read (the grid is immutable)
+    @functools.cached_property
     def width(self) -> int:
         return int(self.passable.shape[1])
 
-    @property
+    @functools.cached_property
     def height(self) -> int:
         return int(self.passable.shape[0])
 
-    @property
+    @functools.cached_property
     def size(self) -> int:
         """Number of cells (free or not)."""
         return self.width * self.height
@@ -95,6 +98,17 @@ class Grid:
     @property
     def free_cells(self) -> int:
         return int(self.passable.sum())
+
+    @functools.cached_property
+    def free_index(self) -> np.ndarray:
+        """The free cells' indices, ascending (read-only; made on first use).
+
+        >>> Grid.from_strings([".@", ".."]).free_index.tolist()
+        [0, 2, 3]
+        """
+        out = np.flatnonzero(self.passable.ravel())
+        out.setflags(write=False)
+        return out
 
     def in_bounds(self, xy: XY) -> bool:
         x, y = xy
@@ -115,6 +129,26 @@ class Grid:
     def xy(self, cell: int) -> XY:
         y, x = divmod(int(cell), self.width)
         return (x, y)
+
+    def step_distances(self, target: int, banned: int = -1) -> list[int]:
+        """Number of moves from every cell to ``target`` (-1: unreachable), the edge
+        between ``banned`` and ``target`` cut (breadth first; the Python reference of
+        :func:`planner._kernel.step_distances`).
+
+        >>> Grid.from_strings(["...", "..."]).step_distances(0, banned=1)
+        [0, 3, 4, 1, 2, 3]
+        """
+        nbrs = self.neighbors
+        d = [-1] * len(nbrs)
+        d[target] = 0
+        queue = deque([target])
+        while queue:
+            u = queue.popleft()
+            for w in nbrs[u]:
+                if d[w] < 0 and not (u == target and w == banned):
+                    d[w] = d[u] + 1
+                    queue.append(w)
+        return d
 
     def adjacent(self, a: int, b: int) -> bool:
         """True when ``b`` is ``a`` (a wait) or one of its 4 neighbours."""

@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
+import numpy as np
+
 from planner.lastar import LowLevelEnv
 from planner.problem import MapfProblem
 
@@ -51,8 +53,11 @@ class LcbsConfig:
     #: with strictly positive leading costs (module docstring, *Termination*) the per-branch
     #: count is not needed and not used; instead a pair of member sets is merged once it has
     #: been split this many times over the whole tree (MA-CBS's global count), only so that
-    #: an unsolvable instance is proved (``None``: never merge; it then runs to the budget)
-    tree_merge_threshold: int | None = 1024
+    #: an unsolvable instance is proved (``None``: never merge; it then runs to the budget).
+    #: High: any finite value proves it, and each merge costs. At 1024 the most split pairs
+    #: of random-32-32-10 with 3 objectives and 30 robots merged after ~5 s, and the merged
+    #: pairs' joint searches then took 60 % of the solve (docs/benchmarks.md, mo3b)
+    tree_merge_threshold: int | None = 16384
     #: with strictly positive leading costs: after this many splits of a pair over the
     #: whole tree, check once whether the pair alone has a joint plan (module docstring)
     pair_check_threshold: int | None = 64
@@ -96,11 +101,21 @@ class LcbsConfig:
     #: CT nodes 2-10x (docs/benchmarks.md, "Three objectives and the ladder's misses")
     pairwise_expansions_lex: int | None = 10_000
     pairwise_share_lex: float | None = 1.0
+    #: answer a pairwise bound from an ancestor node's solved pair where that pair's optimal
+    #: joint plan keeps the constraints added since (planner.cbs.pairs: then the optimum is
+    #: the same), instead of a new sub-search (docs/benchmarks.md, "Three objectives at
+    #: k=30 (mo3b)")
+    pairwise_reuse: bool = True
     #: rectangle reasoning (barrier constraints, Li et al. AAAI 2019; see _rectangle)
     rectangle: bool = True
     #: corridor reasoning (range-like vertex constraints, Li et al. ICAPS 2020; see
     #: planner.cbs.corridor)
     corridor: bool = True
+    #: the corridor split on the corridor with its two end cells, also for a conflict
+    #: next to a corridor that both robots pass (a one-cell door between rooms;
+    #: planner.cbs.corridor, *Doors*; measured in docs/benchmarks.md, "Generalised
+    #: rectangles (door)")
+    door_corridor: bool = True
     #: cost corridors (planner.cbs.cost_corridor): the corridor split on lanes made by
     #: costs, with a third child for the plans that leave the lane at a price. Off: on
     #: salp 35 (coral-sensitive) it tripled the CT nodes (its third child is searched
@@ -175,8 +190,10 @@ class LcbsConfig:
             target_reasoning=False,
             max_evaluated=1,
             pairwise=False,
+            pairwise_reuse=False,
             rectangle=False,
             corridor=False,
+            door_corridor=False,
             cost_corridor=False,
             disjoint=False,
             mdd_cardinality=False,
@@ -194,10 +211,8 @@ PLAIN_TREE_MERGE = 1024
 
 def positive_lead(problem: MapfProblem, lead: int) -> bool:
     """Does every move and every wait on a free cell cost something in objective ``lead``?"""
-    cm = problem.costs
-    move, wait = cm.move[lead], cm.wait[lead]
-    free = [c for c, ok in enumerate(problem.grid.passable.ravel()) if ok]
-    return all(move[c] > 0 and wait[c] > 0 for c in free)
+    cm, free = problem.costs, problem.grid.free_index
+    return bool(np.all(cm.move_arrays[lead][free] > 0) and np.all(cm.wait_arrays[lead][free] > 0))
 
 
 def relaxes(rank: ConflictRank, env: LowLevelEnv, problem: MapfProblem) -> bool:
@@ -206,8 +221,9 @@ def relaxes(rank: ConflictRank, env: LowLevelEnv, problem: MapfProblem) -> bool:
         return False
     if rank is ConflictRank.RELAXED:
         return True
-    free = [c for c, ok in enumerate(problem.grid.passable.ravel()) if ok]
-    if not free:
+    free = problem.grid.free_index
+    if not free.size:
         return False
-    zero = sum(1 for c in free if env.last_tier(env.packing.move[c]) == 0)
-    return zero >= AUTO_FREE_SHARE * len(free)
+    # the last packed tier of entering each free cell (``env.last_tier`` of ``packing.move``)
+    zero = int(np.count_nonzero(env.packing.tiers[0][free, -1] == 0))
+    return zero >= AUTO_FREE_SHARE * free.size
