@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import Enum
 
+from planner.anytime.bound import GROUP_SIZES
 from planner.costs import Number
 from planner.result import PlanResult
 
@@ -23,7 +24,11 @@ class FirstPlan(str, Enum):
 
 @dataclass(frozen=True)
 class AnytimeConfig:
-    neighbourhood: int = 8  #: robots released per LNS iteration (MAPF-LNS's default)
+    #: robots released per LNS iteration (MAPF-LNS's default is 8). random-32-32-10, 400
+    #: robots, at a fixed 25 M LA* expansions (load-free): 2/3/4/5/8/12 robots gave
+    #: 12373/12345/12410/12616/13106/14026 (seed 0), 4 and 8 12410/13271 (seed 1), and one
+    #: 60 s pair 13727/14360; warehouse-20-40-10-2-2/300/3 at 40 M: 51821 (4), 51823 (8)
+    neighbourhood: int = 4
     #: draw the size per iteration from :data:`.neighbourhood.SIZES` by ALNS weights
     #: (rewarded per LA* expansion) instead of the fixed :attr:`neighbourhood`
     adaptive_size: bool = False
@@ -52,9 +57,19 @@ class AnytimeConfig:
     #: 0: off). Off: with main's faster LNS (lns-gap) a tenth cost more than it gave
     #: (random-32-32-10/400, 60 s, one pair: 12 699 off against 13 244 at 1/10)
     restart_share: float = 0.0
-    #: share of the remaining budget spent raising the bound by pairwise LCBS (0: off)
+    #: share of the remaining budget spent raising the bound by LCBS on groups or pairs
+    #: of conflicting robots (0: off)
     pairwise_share: float = 0.1
-    max_pairs: int | None = 256  #: conflicting pairs solved at most for the bound
+    #: the group sizes of the bound's levels (:func:`.bound.group_bound`); empty: pairs
+    #: over a matching only (:func:`.bound.pairwise_bound`). random-32-32-10, 400
+    #: robots: 8740 with groups of 32 against the matching's 8658 (solo sum 8629); the
+    #: bound keeps the larger of the two (:func:`.lns._raised_bound`)
+    group_sizes: tuple[int, ...] = GROUP_SIZES
+    max_pairs: int | None = 256  #: conflicting pairs solved at most for the matching
+    #: raise the bound in the last ``pairwise_share`` of the budget rather than before LNS:
+    #: LNS gains most in its first seconds (random-32-32-10/400: some 600 per second
+    #: against 15-20 at 60 s), and the groups' LCBS took 2-4 s on the loaded machine
+    bound_last: bool = True
     #: LA* expansions one LNS iteration may spend before it is given up, per free cell of
     #: the map (at least 100 000; ``None``: any). A fixed 100 000 gave up every iteration on
     #: warehouse-20-40-10-2-2 (38 756 free cells, 300 robots: no improvement in 60 s)

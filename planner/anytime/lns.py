@@ -24,8 +24,12 @@ sum-of-costs):
    if ``restart_share`` is set (off by default), LaCAM is re-run from other seeds in that
    share of what is left (:func:`.lacam.lacam_restarts`: each run stops once its certified
    cost bound reaches the best total so far).
-2b. The bound is raised by pairwise LCBS optima over a matching (:mod:`.bound`) in a
-   ``pairwise_share`` of what is left; it stays certified.
+2b. The bound is raised by the LCBS optima of disjoint groups of conflicting robots
+   (:func:`.bound.group_bound`, ``group_sizes``), or, with no group sizes, of pairs over a
+   matching (:func:`.bound.pairwise_bound`); it stays certified. It runs once, when only a
+   ``pairwise_share`` of what was left before LNS remains (``bound_last``; LNS iterations
+   stop short of that point), or before LNS: LNS gains most early on, so the bound's
+   seconds cost the plan least at the end.
 3. Repeat until the budget ends or the plan's total equals ``LB`` (then it is proved
    lexicographically optimal: status ``optimal``): destroy a neighbourhood
    (:mod:`.neighbourhood`, kind chosen by ALNS weights; by another roulette, joined by the
@@ -53,7 +57,7 @@ from __future__ import annotations
 import random
 from collections.abc import Callable, Sequence
 
-from planner.anytime.bound import pairwise_bound
+from planner.anytime.bound import GroupBound, PairwiseBound, group_bound, pairwise_bound
 from planner.anytime.config import (
     DEFAULT_SECONDS,
     AnytimeConfig,
@@ -231,13 +235,16 @@ def anytime(
                 res.add(a, p.cells)
             report(0, "restart", total, method.value)
         budget.expansions += share.expansions
-    if cfg.pairwise_share > 0 and k > 1 and pk.unpack(total) != lb_q:
-        # raise the bound: pairwise LCBS optima over a matching (:mod:`.bound`)
-        share = _share(budget, cfg.pairwise_share)
-        pb = pairwise_bound(problem, env, tables, share, max_pairs=cfg.max_pairs)
-        budget.expansions += share.expansions
-        if pb.bound != lb_q and not pb.infeasible:  # (infeasible cannot be: a plan exists)
-            lb_q = pb.bound
+    # the bound is raised once, in the last ``pairwise_share`` of what is left now
+    # (``bound_last``), or here, before LNS
+    bound_due = cfg.pairwise_share > 0 and k > 1 and pk.unpack(total) != lb_q
+    reserve = _share(budget, cfg.pairwise_share)  # its size: time and expansions
+    if bound_due and not cfg.bound_last:
+        raised = _raised_bound(problem, env, tables, _share(budget, cfg.pairwise_share), cfg)
+        budget.expansions += raised[1]
+        bound_due = False
+        if raised[0] is not None:
+            lb_q = raised[0]
             lower = cm.to_units(lb_q)
             report(0, "bound", total)
     adaptive: Adaptive[Kind] = Adaptive(rng, cfg.gamma)
@@ -256,14 +263,24 @@ def anytime(
     after: list[int] = []  # solo arrival times
     if cfg.goal_crossers:
         after = [len(tables.descend(starts[a], goals[a])) - 1 for a in range(k)]
+    cells = [cur[a].cells for a in range(k)]  # kept up to date with ``cur``
+    delays = [(cur[a].cost - best_single[a]) // lead_unit for a in range(k)]
     try:
         while pk.unpack(total) != lb_q:
             it += 1
             budget.check()
+            if bound_due and _left(budget, reserve):  # the bound's turn
+                raised = _raised_bound(problem, env, tables, _share(budget, 1.0), cfg)
+                budget.expansions += raised[1]
+                bound_due = False
+                if raised[0] is not None:
+                    lb_q = raised[0]
+                    lower = cm.to_units(lb_q)
+                    report(it, "bound", total)
+                    if pk.unpack(total) == lb_q:
+                        break
             kind = adaptive.choose()
             size = sizes.choose() if len(arms) > 1 else arms[0]
-            cells = [cur[a].cells for a in range(k)]
-            delays = [(cur[a].cost - best_single[a]) // lead_unit for a in range(k)]
             if kind is Kind.COST:
                 hood = by_cost(delays, size, rng)
             elif kind is Kind.RANDOM_WALK:
@@ -274,7 +291,7 @@ def anytime(
                 hood = by_random(k, size, rng)
             cross = cfg.goal_crossers and crossing.choose()
             if cross:
-                last = max(len(cur[a].cells) for a in range(k)) - 1
+                last = res.last_time  # (``res`` holds every path here)
                 hood = with_goal_crossers(hood, goals, after, index.who, size_v, last, 2 * size)
             old = sum(cur[a].cost for a in hood)
             for a in hood:
@@ -282,9 +299,13 @@ def anytime(
             replan = sorted(hood)
             rng.shuffle(replan)
             step = _share(budget, 1.0)  # this iteration's budget, capped below
+            if bound_due:  # ... and ending where the bound's share begins
+                _cut(step, reserve)
             if cfg.iteration_expansions is not None:
                 cap = max(100_000, cfg.iteration_expansions * problem.grid.free_cells)
-                step.max_expansions = min(step.max_expansions or cap, cap)
+                step.max_expansions = (
+                    cap if step.max_expansions is None else min(step.max_expansions, cap)
+                )
             try:
                 new, failed = plan_in_order(
                     env, starts, goals, replan, res, step, cap=old + tie, lower=best_single
@@ -303,6 +324,9 @@ def anytime(
                 for a, p in new.items():
                     index.add(a, p.cells)
                 cur.update(new)
+                for a in new:
+                    cells[a] = new[a].cells
+                    delays[a] = (new[a].cost - best_single[a]) // lead_unit
                 total -= gain
                 accepted += gain > 0  # improvements (a tie is kept but not counted)
             else:
@@ -375,6 +399,59 @@ def _first_by_lacam(
         budget.check()  # nothing left for prioritised planning: a timeout
         return None
     return dict(enumerate(plan))
+
+
+def _raised_bound(
+    problem: MapfProblem,
+    env: LowLevelEnv,
+    tables: DistanceTables,
+    share: Budget,
+    cfg: AnytimeConfig,
+) -> tuple[tuple[int, ...] | None, int]:
+    """The raised bound (``None``: not raised) and the expansions it took, in ``share``.
+
+    Pairs over a matching (:func:`.bound.pairwise_bound`) get half of ``share``, conflict
+    groups (:func:`.bound.group_bound`) the rest, and the larger bound under the order is
+    kept (a maximum of lower bounds is one). Neither dominates: random-32-32-10 with 400
+    robots, groups of 32 raise the solo sum 8629 to 8740 and pairs to 8658;
+    warehouse-20-40-10-2-2 with 300 robots and 3 objectives, pairs raise the leading tier
+    by 2 and groups (whose LCBS stop on their budgets there) not at all.
+    """
+    ranks = env.order.ranks
+    first = _share(share, 1 / 2 if cfg.group_sizes else 1.0)
+    best: PairwiseBound | GroupBound = pairwise_bound(
+        problem, env, tables, first, max_pairs=cfg.max_pairs
+    )
+    share.expansions += first.expansions
+    if best.infeasible:  # (cannot be: a plan exists)
+        return None, share.expansions
+    if cfg.group_sizes:
+        rest = _share(share, 1.0)
+        gb = group_bound(problem, env, tables, rest, sizes=cfg.group_sizes)
+        share.expansions += rest.expansions
+        if not gb.infeasible and [gb.bound[o] for o in ranks] > [best.bound[o] for o in ranks]:
+            best = gb
+    if best.bound == best.solo:
+        return None, share.expansions
+    return best.bound, share.expansions
+
+
+def _left(budget: Budget, reserve: Budget) -> bool:
+    """Whether no more than ``reserve``'s time or expansions are left of ``budget``."""
+    if reserve.seconds is not None and budget.seconds is not None:
+        if budget.seconds - budget.elapsed() <= reserve.seconds:
+            return True
+    if reserve.max_expansions is not None and budget.max_expansions is not None:
+        return budget.max_expansions - budget.expansions <= reserve.max_expansions
+    return False
+
+
+def _cut(step: Budget, reserve: Budget) -> None:
+    """Shorten ``step`` (a fresh share of all that is left) by ``reserve``'s size."""
+    if step.seconds is not None and reserve.seconds is not None:
+        step.seconds = max(step.seconds - reserve.seconds, 0.0)
+    if step.max_expansions is not None and reserve.max_expansions is not None:
+        step.max_expansions = max(step.max_expansions - reserve.max_expansions, 0)
 
 
 def _share(budget: Budget, fraction: float) -> Budget:
