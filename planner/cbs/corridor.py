@@ -79,9 +79,6 @@ so the cut holds here too. Both children exclude the current paths (checked).
 
 from __future__ import annotations
 
-import heapq
-from collections import deque
-
 from planner import _kernel
 from planner.constraints import Constraint, Kind
 from planner.grid import Grid
@@ -95,58 +92,19 @@ class CorridorIndex:
     def __init__(self, grid: Grid) -> None:
         self.grid = grid
         self.nbrs = grid.neighbors
-        self.width = grid.width
         self._chain: dict[int, tuple[int, ...] | None] = {}
         self._dist: dict[tuple[int, int], list[int]] = {}
-        #: (source, target, banned, cap) -> :meth:`steps`
-        self._steps: dict[tuple[int, int, int, int], int] = {}
 
     def steps(self, source: int, target: int, banned: int = -1, cap: int = 1 << 30) -> int:
-        """:meth:`distance` from ``source`` alone (``-1``: unreachable): the full table
-        where it is already known, else an A* search from ``source`` to ``target``. With
-        ``cap``: ``min(distance, cap)`` (the search stops there; unreachable stays ``-1``
-        only when found below ``cap``).
+        """``min(distance, cap)`` from ``source`` to ``target`` (:meth:`distance`; ``-1``:
+        unreachable).
 
         >>> idx = CorridorIndex(Grid.from_strings(["...", ".@.", "..."]))
-        >>> idx.steps(0, 8), idx.steps(0, 1, 0), idx.steps(0, 1, 2), idx.distance(1, 0)[0]
-        (4, 7, 1, 7)
+        >>> idx.steps(0, 8), idx.steps(0, 1, 0), idx.steps(0, 1, 2), idx.steps(0, 1, 0, 3)
+        (4, 7, 1, 3)
         """
-        d = self._dist.get((target, banned))
-        if d is not None:
-            return d[source] if d[source] < cap else cap
-        key = (source, target, banned, cap)
-        hit = self._steps.get(key)
-        if hit is not None:
-            return hit
-        # A* from ``source`` under the Manhattan distance (consistent: steps are exact)
-        w = self.width
-        tx, ty = target % w, target // w
-
-        def h(v: int) -> int:
-            return abs(v % w - tx) + abs(v // w - ty)
-
-        g = {source: 0}
-        heap = [(h(source), source)]
-        out = -1
-        while heap:
-            f, u = heapq.heappop(heap)
-            gu = g[u]
-            if f > gu + h(u):
-                continue  # a stale entry
-            if f >= cap:
-                out = cap  # every path left is at least that long
-                break
-            if u == target:
-                out = gu
-                break
-            for v in self.nbrs[u]:
-                if v == target and u == banned:
-                    continue
-                if gu + 1 < g.get(v, 1 << 30):
-                    g[v] = gu + 1
-                    heapq.heappush(heap, (gu + 1 + h(v), v))
-        self._steps[key] = out
-        return out
+        d = self.distance(target, banned)[source]
+        return d if d < cap else cap
 
     def chain(self, v: int) -> tuple[int, ...] | None:
         """The corridor ``(c_1 .. c_k)`` through ``v`` (``None``: ``v`` is in none)."""
