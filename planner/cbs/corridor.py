@@ -80,7 +80,6 @@ so the cut holds here too. Both children exclude the current paths (checked).
 from __future__ import annotations
 
 import heapq
-from collections import deque
 
 from planner import _kernel
 from planner.constraints import Constraint, Kind
