@@ -5,10 +5,11 @@ third robot parked in the middle; shrunk by hypothesis). Robots 0 and 1 swap the
 a 3-cell corridor whose middle holds robot 2, with one bay above the middle. With one
 free cell on a star no two robots can ever pass, so there is no plan; but every *pair*
 alone has one, so the pairwise check cannot prove it, and the leading objective is
-positive, so only the whole-tree merges (1024 splits per pair) could. With the default
-configuration's lazy evaluation and pairwise bounds, 100,000 low-level expansions ran
-out first (2597 CT nodes, no merge). The team check (``LcbsConfig.team_check_threshold``)
-plans all robots jointly once the tree has grown on a problem this small.
+positive, so only the whole-tree merges (at 16,384 splits per pair, 1024 in ``plain()``)
+could. With the default configuration's lazy evaluation and pairwise bounds, 100,000
+low-level expansions ran out first (2597 CT nodes, no merge). The team check
+(``LcbsConfig.team_check_threshold``) plans all robots jointly once the tree has grown on a
+problem this small.
 """
 
 from __future__ import annotations
