@@ -115,5 +115,7 @@ def test_pair_reuse_equals_bruteforce_on_forced_conflicts():
 
 
 def test_pair_reuse_equals_bruteforce_on_small_crowds():
-    share = _share(small_instances(max_side=4, max_agents=4, min_objectives=2), 30)
-    assert share > 0, "no draw reused a pairwise answer"  # 2 of 30 when written
+    # 2 of 30 when written; 0 of those 30 and 5 of 60 draws once sub-searches stopped on
+    # their budget fall back to the single-objective budget (tiers.pairwise_budget)
+    share = _share(small_instances(max_side=4, max_agents=4, min_objectives=2), 60)
+    assert share > 0, "no draw reused a pairwise answer"

@@ -101,6 +101,7 @@ class LexSearch(Solve):
         self.tree_pairs = SplitCount()  #: splits per pair of member sets over the whole tree
         self.pair_cache: dict[tuple[int, int], int | None] = {}
         self.pair_spent = 0  #: low-level expansions used by pairwise sub-searches
+        self.pair_cut = 0  #: of which by sub-searches stopped on their budget
         self.pair_plans = PairPlans()  #: solved pairs, reused across nodes (planner.cbs.pairs)
         self.k = problem.num_agents
         self.width = problem.grid.width
@@ -367,7 +368,9 @@ class LexSearch(Solve):
                 self.pair_cache[key] = hit[0]
         if key not in self.pair_cache:
             cfg = self.config
-            per = pairwise_budget(cfg, len(self.order.ranks), self.pair_spent, self.budget)
+            per = pairwise_budget(
+                cfg, len(self.order.ranks), self.pair_spent, self.budget, self.pair_cut
+            )
             if per == 0:
                 return 0  # over its share: no bound from this pair (0 is always a bound)
             p = self.problem
@@ -407,6 +410,7 @@ class LexSearch(Solve):
                 plan = (solved.paths[0], solved.paths[1])
                 self.pair_plans.store((a, b), node.cons[a], node.cons[b], (solved.total, plan))
             else:  # a sub-search stopped before any bound falls back to no increase
+                self.pair_cut += sub.budget.expansions
                 self.pair_cache[key] = node.lbs[a] + node.lbs[b] if bound is None else bound
         value = self.pair_cache[key]
         if value is None:

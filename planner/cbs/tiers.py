@@ -57,24 +57,33 @@ def tier_cardinality(bits: int, width: int, deltas: Sequence[int | None]) -> tup
     return tuple(out)
 
 
-def pairwise_budget(config: LcbsConfig, objectives: int, spent: int, budget: Budget) -> int:
+def pairwise_budget(
+    config: LcbsConfig, objectives: int, spent: int, budget: Budget, cut: int = 0
+) -> int:
     """Expansions the next pairwise sub-search may use (``0``: start none), for a problem
     with ``objectives`` objectives in its order, after the sub-searches spent ``spent`` of
     ``budget``'s expansions.
 
     ``LcbsConfig.pairwise_expansions`` while they used at most ``pairwise_share`` of all
     expansions; with several objectives ``pairwise_*_lex`` instead, and under an expansion
-    cap they take at most half of it together (so that the tree keeps the other half). Any
-    budget keeps the bound admissible: a sub-search cut short returns its own lower bound,
-    and a pair not searched adds nothing.
+    cap they take at most half of it together (so that the tree keeps the other half). The
+    ``pairwise_*_lex`` budgets hold only while the sub-searches stopped on their budget
+    (``cut`` of ``spent``) used at most ``pairwise_share`` of all expansions: a pair with
+    no joint plan under positive costs has an infinite tree, so without that rule every
+    such pair ran its whole 10,000 expansions at every node (an infeasible 4x4 draw spent
+    790,000 expansions there, 2,009 with the single-objective budget). Any budget keeps the
+    bound admissible: a sub-search cut short returns its own lower bound, and a pair not
+    searched adds nothing.
 
     >>> pairwise_budget(LcbsConfig(), 1, 0, Budget()), pairwise_budget(LcbsConfig(), 3, 0, Budget())
     (2000, 10000)
     >>> pairwise_budget(LcbsConfig(), 3, 9_000, Budget(max_expansions=20_000, expansions=12_000))
     1000
+    >>> pairwise_budget(LcbsConfig(), 3, 9_000, Budget(expansions=30_000), cut=8_000)
+    0
     """
     per, share = config.pairwise_expansions, config.pairwise_share
-    lex = objectives > 1
+    lex = objectives > 1 and cut <= share * budget.expansions
     if lex:
         if config.pairwise_expansions_lex is not None:
             per = config.pairwise_expansions_lex
