@@ -17,17 +17,27 @@ def key(vec, order):
     return tuple(float(vec[i]) for i in order)
 
 
-@settings(max_examples=80, deadline=None)
-@given(small_instances(max_side=5, max_agents=3))
-def test_pairwise_bound_lies_between_the_solo_sum_and_the_bruteforce_optimum(inst):
-    problem, order = inst
+def arrivable(problem: MapfProblem, order) -> tuple[LowLevelEnv, DistanceTables] | None:
+    """The low level and distance tables of ``problem``, or ``None`` if a robot alone
+    cannot reach its goal."""
     env = LowLevelEnv(problem.grid, problem.costs.order(order), problem.costs)
     tables = DistanceTables(env)
     if any(
         int(tables.row(g)[s]) == tables.unreachable
         for s, g in zip(problem.start_cells, problem.goal_cells, strict=True)
     ):
+        return None
+    return env, tables
+
+
+@settings(max_examples=80, deadline=None)
+@given(small_instances(max_side=5, max_agents=3))
+def test_pairwise_bound_lies_between_the_solo_sum_and_the_bruteforce_optimum(inst):
+    problem, order = inst
+    world = arrivable(problem, order)
+    if world is None:
         return  # a robot alone cannot arrive: there is no bound to speak of
+    env, tables = world
     pb = pairwise_bound(problem, env, tables, Budget(None, 200_000))
     cm = problem.costs
     best = oracle_total(problem, order)
@@ -69,13 +79,10 @@ def test_conflicting_pairs_sees_vertex_swap_and_parked_conflicts():
 @given(small_instances(max_side=5, max_agents=3))
 def test_group_bound_lies_between_the_solo_sum_and_the_bruteforce_optimum(inst):
     problem, order = inst
-    env = LowLevelEnv(problem.grid, problem.costs.order(order), problem.costs)
-    tables = DistanceTables(env)
-    if any(
-        int(tables.row(g)[s]) == tables.unreachable
-        for s, g in zip(problem.start_cells, problem.goal_cells, strict=True)
-    ):
-        return
+    world = arrivable(problem, order)
+    if world is None:
+        return  # a robot alone cannot arrive: there is no bound to speak of
+    env, tables = world
     best = oracle_total(problem, order)
     cm = problem.costs
     # groups of two (a partition, several groups) and of eight (the whole team), and a
