@@ -6,9 +6,6 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data"
-
 settings.register_profile("ci", deadline=None, derandomize=True, print_blob=True)
 settings.register_profile("dev", deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
@@ -25,11 +22,3 @@ def room_cost_files(tmp_path: Path) -> str:
         "\n".join(ones if y % 4 == 0 else zeros for y in range(32))
     )
     return f"{tmp_path / 'time.cost'},{tmp_path / 'stripes.cost'}"
-
-
-@pytest.fixture(scope="session")
-def movingai_dir() -> Path:
-    d = SHARED / "movingai"
-    if not d.is_dir():
-        pytest.skip(f"reference data not found at {d}")
-    return d
