@@ -18,7 +18,7 @@ from planner.cbs.conflicts import Conflict, Side, split_conflict
 from planner.cbs.corridor import CorridorIndex
 from planner.cbs.cost_corridor import CostCorridors
 from planner.cbs.disjoint import Branch, disjoint_children, splittable
-from planner.cbs.lex_eval import ClassifyKey, Eval, evaluate
+from planner.cbs.lex_eval import ClassifyKey, Eval, evaluate, pair_key
 from planner.cbs.lex_joint import path_cost
 from planner.cbs.lex_low import LexLowLevel, Replan
 from planner.cbs.lexconfig import ConflictRank, LcbsConfig, positive_lead, relaxes
@@ -361,7 +361,7 @@ class LexSearch(Solve):
         """
         if a > b:
             a, b = b, a
-        key = (node.cids[a], node.cids[b])
+        key = pair_key(node, a, b)
         if key not in self.pair_cache and self.config.pairwise_reuse:
             hit = self.pair_plans.lookup((a, b), node.cons[a], node.cons[b])
             if hit is not None:

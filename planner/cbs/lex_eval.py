@@ -115,6 +115,14 @@ class LexSearch(Protocol):
     def pair_increase(self, node: CTNode, a: int, b: int) -> int | None: ...
 
 
+def pair_key(node: CTNode, a: int, b: int) -> tuple[int, int]:
+    """The key of singletons ``a`` and ``b``'s pairwise optimum in ``LexSearch.pair_cache``:
+    their constraint lists' ids, the lower robot first."""
+    if a > b:
+        a, b = b, a
+    return (node.cids[a], node.cids[b])
+
+
 def priority(e: Eval) -> tuple[tuple[int, ...], int, int, int]:
     """Most cardinal first; among cardinal ones the costliest to resolve, among
     semi-cardinal ones (``LcbsConfig.semi_increase``) the one whose costly side costs most
@@ -435,7 +443,7 @@ def matching_bound(s: LexSearch, node: CTNode, evals: list[Eval]) -> int:
                 pw = s.pair_increase(node, a, b)
                 w = INFEASIBLE_PAIR if pw is None else max(w, pw)
                 # a pair skipped for the budget share is not cached, nor its weight
-                if (node.cids[min(a, b)], node.cids[max(a, b)]) in s.pair_cache:
+                if pair_key(node, a, b) in s.pair_cache:
                     box.append(w)
             elif singles:
                 box.append(w)
