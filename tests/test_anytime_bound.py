@@ -17,6 +17,19 @@ def key(vec, order):
     return tuple(float(vec[i]) for i in order)
 
 
+def assert_between(b, problem: MapfProblem, order, best, what: str) -> None:
+    """``b`` (a pairwise or group bound) is infeasible only where brute force finds no
+    plan, and otherwise lies between the solo sum and the brute-force optimum ``best``."""
+    if b.infeasible:
+        assert best is None
+        event(f"infeasible {what}")
+        return
+    assert key(b.bound, order) >= key(b.solo, order)
+    if best is not None:
+        assert key(problem.costs.to_units(b.bound), order) <= key(best, order)
+        event("raised" if b.bound != b.solo else "solo")
+
+
 def arrivable(problem: MapfProblem, order) -> tuple[LowLevelEnv, DistanceTables] | None:
     """The low level and distance tables of ``problem``, or ``None`` if a robot alone
     cannot reach its goal."""
@@ -39,16 +52,7 @@ def test_pairwise_bound_lies_between_the_solo_sum_and_the_bruteforce_optimum(ins
         return  # a robot alone cannot arrive: there is no bound to speak of
     env, tables = world
     pb = pairwise_bound(problem, env, tables, Budget(None, 200_000))
-    cm = problem.costs
-    best = oracle_total(problem, order)
-    if pb.infeasible:
-        assert best is None
-        event("infeasible pair")
-        return
-    assert key(pb.bound, order) >= key(pb.solo, order)
-    if best is not None:
-        assert key(cm.to_units(pb.bound), order) <= key(best, order)
-        event("raised" if pb.bound != pb.solo else "solo")
+    assert_between(pb, problem, order, oracle_total(problem, order), "pair")
 
 
 def test_head_on_robots_in_a_corridor_with_a_bay_raise_the_bound_to_the_optimum():
@@ -84,19 +88,11 @@ def test_group_bound_lies_between_the_solo_sum_and_the_bruteforce_optimum(inst):
         return  # a robot alone cannot arrive: there is no bound to speak of
     env, tables = world
     best = oracle_total(problem, order)
-    cm = problem.costs
     # groups of two (a partition, several groups) and of eight (the whole team), and a
     # budget so small that groups stop on it and give LCBS's CT bound instead
     for sizes, cap in (((2,), 200_000), ((8,), 200_000), ((2, 8), 30)):
         gb = group_bound(problem, env, tables, Budget(None, cap), sizes=sizes)
-        if gb.infeasible:
-            assert best is None
-            event("infeasible group")
-            continue
-        assert key(gb.bound, order) >= key(gb.solo, order)
-        if best is not None:
-            assert key(cm.to_units(gb.bound), order) <= key(best, order)
-            event("raised" if gb.bound != gb.solo else "solo")
+        assert_between(gb, problem, order, best, "group")
 
 
 def test_three_robots_through_one_gap_lift_the_group_bound_above_the_matching():
