@@ -126,6 +126,33 @@ def conflicting_pairs(paths: Sequence[Sequence[int]]) -> list[tuple[int, int]]:
     return out
 
 
+def _solo(
+    problem: MapfProblem, env: LowLevelEnv, tables: DistanceTables
+) -> tuple[list[tuple[int, ...]], tuple[int, ...], list[tuple[int, int]]]:
+    """Each robot's optimum alone ``c_i*`` (quantised, objective order), their sum, and
+    the pairs whose solo paths conflict."""
+    starts, goals = problem.start_cells, problem.goal_cells
+    pk = env.packing
+    solo_vec = [
+        pk.unpack(tables.packed(int(tables.row(g)[s]))) for s, g in zip(starts, goals, strict=True)
+    ]
+    solo = tuple(sum(v[o] for v in solo_vec) for o in range(problem.costs.n))
+    pairs = conflicting_pairs([tables.descend(s, g) for s, g in zip(starts, goals, strict=True)])
+    return solo_vec, solo, pairs
+
+
+def _allowance(budget: Budget, expansions: int) -> tuple[float | None, int] | None:
+    """The seconds left of ``budget`` (``None``: no deadline) and the expansions, at most
+    ``expansions``, that one more sub-solve may use; ``None`` when either is spent."""
+    left = None if budget.seconds is None else budget.seconds - budget.elapsed()
+    cap = expansions
+    if budget.max_expansions is not None:
+        cap = min(cap, budget.max_expansions - budget.expansions)
+    if (left is not None and left <= 0) or cap <= 0:
+        return None
+    return left, cap
+
+
 def pairwise_bound(
     problem: MapfProblem,
     env: LowLevelEnv,
@@ -140,26 +167,18 @@ def pairwise_bound(
     Each pair's LCBS gets what is left of ``budget`` (at most ``pair_expansions``
     low-level expansions), which is charged with them; this never raises.
     """
-    starts, goals = problem.start_cells, problem.goal_cells
-    pk, cm = env.packing, problem.costs
+    cm = problem.costs
     ranks = env.order.ranks
-    solo_vec = [
-        pk.unpack(tables.packed(int(tables.row(g)[s]))) for s, g in zip(starts, goals, strict=True)
-    ]
     n = cm.n
-    solo = tuple(sum(v[o] for v in solo_vec) for o in range(n))
-    paths = [tables.descend(s, g) for s, g in zip(starts, goals, strict=True)]
-    pairs = conflicting_pairs(paths)
+    solo_vec, solo, pairs = _solo(problem, env, tables)
     deltas: list[tuple[tuple[int, ...], int, int, tuple[int, ...]]] = []
     solved = 0
     grid = problem.grid
     for i, j in pairs[:max_pairs]:
-        left = None if budget.seconds is None else budget.seconds - budget.elapsed()
-        cap = pair_expansions
-        if budget.max_expansions is not None:
-            cap = min(cap, budget.max_expansions - budget.expansions)
-        if (left is not None and left <= 0) or cap <= 0:
+        allowance = _allowance(budget, pair_expansions)
+        if allowance is None:
             break
+        left, cap = allowance
         sub = MapfProblem(
             grid, cm, (problem.starts[i], problem.starts[j]), (problem.goals[i], problem.goals[j])
         )
@@ -258,15 +277,10 @@ def group_bound(
     expansions per robot of the group), which is charged with them; a level cut short by
     the budget still bounds (its unsolved groups add nothing). This never raises.
     """
-    starts, goals = problem.start_cells, problem.goal_cells
-    pk, cm = env.packing, problem.costs
+    cm = problem.costs
     ranks = env.order.ranks
     n, k = cm.n, problem.num_agents
-    solo_vec = [
-        pk.unpack(tables.packed(int(tables.row(g)[s]))) for s, g in zip(starts, goals, strict=True)
-    ]
-    solo = tuple(sum(v[o] for v in solo_vec) for o in range(n))
-    pairs = conflicting_pairs([tables.descend(s, g) for s, g in zip(starts, goals, strict=True)])
+    solo_vec, solo, pairs = _solo(problem, env, tables)
     best = GroupBound(solo, solo)
     zero = (0,) * n
     levels = 0
@@ -278,12 +292,10 @@ def group_bound(
         lift = [0] * n
         solved = 0
         for group in groups:
-            left = None if budget.seconds is None else budget.seconds - budget.elapsed()
-            cap = group_expansions * len(group)
-            if budget.max_expansions is not None:
-                cap = min(cap, budget.max_expansions - budget.expansions)
-            if (left is not None and left <= 0) or cap <= 0:
+            allowance = _allowance(budget, group_expansions * len(group))
+            if allowance is None:
                 break
+            left, cap = allowance
             sub = MapfProblem(
                 problem.grid,
                 cm,
